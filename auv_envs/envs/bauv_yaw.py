@@ -1,0 +1,400 @@
+"""``BAUVYaw-v0``: heading control of the biorobotic AUV with two oscillating pectoral fins."""
+
+from __future__ import annotations
+
+import inspect
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from auv_envs.models.bauv import (
+    PLANT_FACTOR_NAMES,
+    BAUVParameters,
+    BAUVYawModel,
+    IntersampleResponse,
+    WaveDisturbance,
+    draw_plant_factors,
+    perturb_parameters,
+)
+from auv_envs.references import RandomCommand, make_command, reference_output
+from auv_envs.rendering import Panel, render_panels
+from auv_envs.scenarios import Scenario, get_scenario
+
+__all__ = ["BAUVYawEnv"]
+
+DEG = math.pi / 180.0
+OBSERVATION_MODES = ("state", "output")
+OBSERVATION_FIELDS = {
+    "state": ("v", "r", "psi", "psi_cmd", "psi_ref"),
+    "output": ("psi", "psi_cmd", "psi_ref"),
+}
+
+# Settings a scenario or the caller may give; None means "not given" (scenario, then default).
+_DEFAULTS: dict[str, Any] = {
+    "command": "random",
+    "duration": 60.0,
+    "fin_offset": None,  # None: keep the parameters' value (0.01 m)
+}
+
+
+class BAUVYawEnv(gym.Env):
+    """Yaw-plane heading control of a biorobotic AUV with pectoral fins (thesis ch. 2, 4-6).
+
+    ## Description
+    The vehicle moves at constant forward speed U = 0.7 m/s. Two pectoral fins oscillate at
+    f = 8 Hz; their periodic lateral force and yaw moment (a 4-harmonic Fourier series, linear
+    in the fin bias angle beta, eqs. 2.1-2.5) drive the linearized sway-yaw dynamics (2.8)-(2.10).
+    The agent chooses beta once per decision interval ``T = m_o / f`` (one fin cycle, 0.125 s,
+    by default); the plant is advanced with the *exact* sampled-data model (4.6), so the state
+    at the decision instants is the continuous-time state without integration error. The task
+    is to make the heading psi follow the reference-model output ``y_m[k+1] = r[k]`` of a
+    command r (set point, sinusoid, turn or random).
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: the normalized bias angle; ``beta = action * max_bias``
+    [rad] (default ``max_bias`` = 60 deg, enough for every thesis case unsaturated). Finite
+    actions outside [-1, 1] are clipped (the actuator limit; ``info["bias_saturated"]``).
+    NaN/inf or a wrong shape raise ``ValueError`` and leave the state untouched.
+
+    ## Observation Space
+    ``Box(-inf, inf, float32)``, radians and m/s, sampled at the decision instant kT:
+
+    | mode ``"state"`` | mode ``"output"`` | field     | meaning                              | unit  |
+    |------------------|-------------------|-----------|--------------------------------------|-------|
+    | 0                | --                | v         | lateral (sway) velocity              | m/s   |
+    | 1                | --                | r         | yaw rate                             | rad/s |
+    | 2                | 0                 | psi       | heading (unwrapped)                  | rad   |
+    | 3                | 1                 | psi_cmd   | command r(kT) (= y_m[(k+1)T])        | rad   |
+    | 4                | 2                 | psi_ref   | reference-model output y_m(kT)       | rad   |
+
+    ``"state"`` is the state-feedback setting of chapter 4, ``"output"`` the output-feedback
+    setting of chapters 5-6 (only the heading is measured).
+
+    ## Rewards
+    ``reward = -[(e / error_scale)^2 + bias_weight * action^2]`` with the tracking error
+    ``e = psi[(k+1)T] - y_m[(k+1)T]`` (defaults: ``error_scale`` = 10 deg, ``bias_weight`` =
+    0.1), so a well-tracking step costs about 0 and a 10 deg error costs 1. On termination by
+    the error bound the remaining steps are charged at the bound's cost,
+    ``(max_heading_error/error_scale)^2`` each, so ending an episode early never pays.
+
+    ## Starting State
+    ``x(0) = (v, r, psi) = 0`` and position ``(X, Y) = 0`` as in the thesis. With
+    ``plant_uncertainty = p > 0`` the true plant's 12 coefficients (8 hydrodynamic, 4 fin
+    vectors) are scaled by factors drawn uniformly in [1 - p, 1 + p] at every reset from the
+    env's ``np_random``; random commands are drawn from it too.
+
+    ## Episode End
+    * ``terminated``: ``|e| > max_heading_error`` (default 90 deg) or a non-finite state.
+    * ``truncated``: the scenario's duration is reached (``round(duration / T)`` steps).
+
+    ## Arguments
+    | keyword              | default         | meaning                                                  |
+    |----------------------|-----------------|----------------------------------------------------------|
+    | scenario             | None            | thesis case ``"ch4-A1"`` ... ``"ch6-A3"`` (command, duration, d_f) |
+    | observation          | ``"state"``     | ``"state"`` or ``"output"``                              |
+    | command              | ``"random"``    | command object, kind name or dict (``auv_envs.references``) |
+    | duration             | 60 s            | episode length [s]                                        |
+    | fin_offset           | 0.01 m          | fin moment arm d_f [m] (0.03944 m in chapter 6)           |
+    | n_fins               | 1               | force/moment multiplier (see docs/reproduction.md)        |
+    | fin_frequency        | 8 Hz            | fin oscillation frequency f [Hz]                          |
+    | cycles_per_decision  | 1               | m_o: fin cycles per decision, T = m_o / f                 |
+    | max_bias             | 60 deg (rad)    | bias angle for action = 1 [rad]                           |
+    | plant_uncertainty    | 0.0             | p: random true-plant factors in [1-p, 1+p] per episode    |
+    | plant_factors        | None            | fixed true-plant factors ``{name: factor}``               |
+    | wave                 | None            | ``WaveDisturbance`` or dict of its fields (Remark 2)      |
+    | error_scale          | 10 deg (rad)    | reward error scale [rad]                                  |
+    | bias_weight          | 0.1             | reward weight of ``action^2``                             |
+    | max_heading_error    | 90 deg (rad)    | termination bound on ``|e|`` [rad]                        |
+    | parameters           | section 4.3     | nominal ``BAUVParameters``                                |
+    | render_mode          | None            | ``"rgb_array"``: heading vs reference and X-Y track       |
+
+    ``env.unwrapped.nominal_model`` is the nominal :class:`BAUVYawModel` (no perturbation, no
+    wave): what a model-based controller may use. The true plant is never exposed to policies.
+    ``info`` holds ``time`` [s], ``psi``, ``reference`` (y_m), ``command`` (r), ``error`` [rad],
+    ``bias`` [rad], ``bias_deg`` [deg], ``bias_saturated``, ``force`` [N] and ``moment`` [N m]
+    (cycle means of the net fin force and moment), ``v`` [m/s], ``yaw_rate`` [rad/s], ``X``,
+    ``Y`` [m]. :meth:`last_interval` gives the exact intersample response of the last step.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
+
+    def __init__(
+        self,
+        *,
+        scenario: str | None = None,
+        observation: str = "state",
+        command: Any = None,
+        duration: float | None = None,
+        fin_offset: float | None = None,
+        n_fins: int = 1,
+        fin_frequency: float | None = None,
+        cycles_per_decision: int = 1,
+        max_bias: float = 60.0 * DEG,
+        plant_uncertainty: float = 0.0,
+        plant_factors: dict[str, float] | None = None,
+        wave: WaveDisturbance | dict[str, float] | None = None,
+        error_scale: float = 10.0 * DEG,
+        bias_weight: float = 0.1,
+        max_heading_error: float = 90.0 * DEG,
+        parameters: BAUVParameters | None = None,
+        render_mode: str | None = None,
+        **unknown: Any,
+    ) -> None:
+        super().__init__()
+        if unknown:
+            raise TypeError(f"BAUVYaw-v0 got unknown keyword(s) {sorted(unknown)}; valid: {sorted(_KEYWORDS)}")
+        self.scenario: Scenario | None = get_scenario(scenario, "BAUVYaw-v0") if scenario is not None else None
+        given = {"command": command, "duration": duration, "fin_offset": fin_offset}
+        settings = dict(_DEFAULTS)
+        if self.scenario is not None:
+            settings.update(self.scenario.env_kwargs)
+        settings.update({k: v for k, v in given.items() if v is not None})
+
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        _require(0.0 < max_bias <= math.pi / 2, "max_bias must be in (0, pi/2] rad", max_bias)
+        _require(0.0 <= plant_uncertainty < 1.0, "plant_uncertainty must be in [0, 1)", plant_uncertainty)
+        _require(error_scale > 0.0, "error_scale must be > 0 rad", error_scale)
+        _require(bias_weight >= 0.0, "bias_weight must be >= 0", bias_weight)
+        _require(max_heading_error > 0.0, "max_heading_error must be > 0 rad", max_heading_error)
+        if plant_factors is not None and plant_uncertainty > 0.0:
+            raise ValueError("give plant_factors or plant_uncertainty, not both")
+        if plant_factors is not None:
+            unknown = sorted(set(plant_factors) - set(PLANT_FACTOR_NAMES))
+            if unknown:
+                raise ValueError(f"unknown plant factor(s) {unknown}; valid: {list(PLANT_FACTOR_NAMES)}")
+
+        params = parameters if parameters is not None else BAUVParameters()
+        changes: dict[str, Any] = {"n_fins": n_fins}
+        if settings["fin_offset"] is not None:
+            changes["fin_offset"] = float(settings["fin_offset"])
+        if fin_frequency is not None:
+            changes["fin_frequency"] = fin_frequency
+        nominal_params = params.replace(**changes)
+        if isinstance(wave, dict):
+            wave = WaveDisturbance(**wave)
+        if wave is not None and not isinstance(wave, WaveDisturbance):
+            raise TypeError(f"wave must be a WaveDisturbance, a dict of its fields or None; got {type(wave).__name__}")
+
+        self.observation_mode = observation
+        self.observation_fields = OBSERVATION_FIELDS[observation]
+        self.nominal_model = BAUVYawModel(nominal_params, cycles_per_decision)
+        self.T = self.nominal_model.T
+        self.max_bias = float(max_bias)
+        self.command = make_command(settings["command"])
+        self.duration = float(settings["duration"])
+        _require(
+            math.isfinite(self.duration) and self.duration >= self.T,
+            f"duration must be >= one decision interval T = {self.T} s",
+            self.duration,
+        )
+        self.n_steps = max(1, int(round(self.duration / self.T)))
+        self.plant_uncertainty = float(plant_uncertainty)
+        self.plant_factors = dict(plant_factors) if plant_factors is not None else None
+        self.wave = wave
+        self.error_scale = float(error_scale)
+        self.bias_weight = float(bias_weight)
+        self.max_heading_error = float(max_heading_error)
+        self.render_mode = render_mode
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        n_obs = len(self.observation_fields)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+
+        self._fixed_true_model: BAUVYawModel | None = None
+        if self.plant_factors is not None or wave is not None:
+            true_params = nominal_params
+            if self.plant_factors:
+                true_params = perturb_parameters(nominal_params, self.plant_factors)
+            self._fixed_true_model = BAUVYawModel(true_params, cycles_per_decision, wave)
+        self.true_model: BAUVYawModel = self._fixed_true_model or self.nominal_model
+        self._load_plant(self.true_model)
+        self._start_episode(self.command if not isinstance(self.command, RandomCommand) else None)
+
+    # ------------------------------------------------------------------ plant bookkeeping
+    def _load_plant(self, model: BAUVYawModel) -> None:
+        """Cache the true plant's maps as Python floats: the step is scalar arithmetic."""
+        sd = model.sampled_data()
+        self._Ad = tuple(float(v) for v in sd.Ad.ravel())
+        self._Bd = tuple(float(v) for v in sd.Bd)
+        self._du = tuple(float(v) for v in sd.du)
+        self._Ah = tuple(float(v) for v in sd.Ad_half.ravel())
+        self._Bh = tuple(float(v) for v in sd.Bd_half)
+        self._dh = tuple(float(v) for v in sd.du_half)
+        self._Ew = tuple(float(v) for v in sd.Ew.ravel())
+        self._Eh = tuple(float(v) for v in sd.Ew_half.ravel())
+        self._wave_omega = 2.0 * math.pi * model.wave.frequency if model.wave is not None else 0.0
+        p = model.params
+        n = p.n_fins
+        # Cycle means of the net fin force and moment: the phi_0 = 1 Fourier terms (2.5).
+        self._force_mean = (n * p.f_a[0], n * p.f_b[0])
+        self._moment_mean = (n * (p.fin_offset * p.f_a[0] + p.m_a[0]), n * (p.fin_offset * p.f_b[0] + p.m_b[0]))
+        self._U = p.U
+
+    def _start_episode(self, command: Any) -> None:
+        if command is None:  # random command: drawn at reset
+            r = np.zeros(self.n_steps + 1)
+        else:
+            r = command.sequence(self.n_steps, self.T)
+        self.episode_command = command
+        self._r = r.tolist()
+        self._ym = reference_output(r).tolist()
+        self._k = 0
+        self._v = self._yaw_rate = self._psi = 0.0
+        self._X = self._Y = 0.0
+        self._last_interval: tuple[np.ndarray, float, float] | None = None
+        self._history: list[tuple[float, float, float, float, float]] = [(0.0, 0.0, self._ym[0], 0.0, 0.0)]
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"BAUVYaw-v0 reset takes no options, got {sorted(options)}")
+        if self.plant_uncertainty > 0.0:
+            factors = draw_plant_factors(self.plant_uncertainty, self.np_random)
+            true_params = perturb_parameters(self.nominal_model.params, factors)
+            self.true_model = BAUVYawModel(true_params, self.nominal_model.cycles_per_decision, self.wave)
+            self._load_plant(self.true_model)
+        command = self.command.sample(self.np_random) if isinstance(self.command, RandomCommand) else self.command
+        self._start_episode(command)
+        return self._observation(), self._info(0.0, False)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = _action_value(action)
+        saturated = a > 1.0 or a < -1.0
+        if saturated:
+            a = 1.0 if a > 1.0 else -1.0
+        if self._k >= self.n_steps:
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        beta = a * self.max_bias
+        v, r, psi = self._v, self._yaw_rate, self._psi
+        k = self._k
+        t = k * self.T
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self._Ad
+        b0, b1, b2 = self._Bd
+        d0, d1, d2 = self._du
+        nv = a00 * v + a01 * r + a02 * psi + b0 * beta + d0
+        nr = a10 * v + a11 * r + a12 * psi + b1 * beta + d1
+        npsi = a20 * v + a21 * r + a22 * psi + b2 * beta + d2
+        h00, h01, h02, _, _, _, h20, h21, h22 = self._Ah
+        c0, _, c2 = self._Bh
+        e0, _, e2 = self._dh
+        mv = h00 * v + h01 * r + h02 * psi + c0 * beta + e0
+        mpsi = h20 * v + h21 * r + h22 * psi + c2 * beta + e2
+        if self._wave_omega:
+            s, c = math.sin(self._wave_omega * t), math.cos(self._wave_omega * t)
+            w = self._Ew
+            nv += w[0] * s + w[1] * c
+            nr += w[2] * s + w[3] * c
+            npsi += w[4] * s + w[5] * c
+            w = self._Eh
+            mv += w[0] * s + w[1] * c
+            mpsi += w[4] * s + w[5] * c
+        # Position (2.7) by Simpson's rule on the exact states at t, t + T/2, t + T.
+        U = self._U
+        sixth = self.T / 6.0
+        cm, sm, cn, sn, c0_, s0_ = (
+            math.cos(mpsi),
+            math.sin(mpsi),
+            math.cos(npsi),
+            math.sin(npsi),
+            math.cos(psi),
+            math.sin(psi),
+        )
+        self._X += sixth * ((U * c0_ - v * s0_) + 4.0 * (U * cm - mv * sm) + (U * cn - nv * sn))
+        self._Y += sixth * ((U * s0_ + v * c0_) + 4.0 * (U * sm + mv * cm) + (U * sn + nv * cn))
+        self._last_interval = ((v, r, psi), beta, t)
+        self._v, self._yaw_rate, self._psi = nv, nr, npsi
+        self._k = k1 = k + 1
+
+        err = npsi - self._ym[k1]
+        q = err / self.error_scale
+        reward = -(q * q + self.bias_weight * a * a)
+        finite = math.isfinite(npsi) and math.isfinite(nv) and math.isfinite(nr)
+        terminated = (not finite) or abs(err) > self.max_heading_error
+        if terminated:  # charge the remaining steps at the bound's cost: ending early never pays
+            bound = self.max_heading_error / self.error_scale
+            reward = (reward if finite else -bound * bound) - bound * bound * (self.n_steps - k1)
+        truncated = (not terminated) and k1 >= self.n_steps
+        if self.render_mode is not None:
+            self._history.append((k1 * self.T, npsi, self._ym[k1], self._X, self._Y))
+        return self._observation(), float(reward), terminated, truncated, self._info(beta, saturated)
+
+    def _observation(self) -> np.ndarray:
+        k = self._k
+        if self.observation_mode == "state":
+            obs = np.array((self._v, self._yaw_rate, self._psi, self._r[k], self._ym[k]), dtype=np.float32)
+        else:
+            obs = np.array((self._psi, self._r[k], self._ym[k]), dtype=np.float32)
+        if not np.isfinite(obs).all():  # only after a non-finite termination
+            obs = np.nan_to_num(obs, nan=0.0, posinf=np.finfo(np.float32).max, neginf=np.finfo(np.float32).min)
+        return obs
+
+    def _info(self, beta: float, saturated: bool) -> dict[str, Any]:
+        k = self._k
+        return {
+            "time": k * self.T,
+            "psi": self._psi,
+            "reference": self._ym[k],
+            "command": self._r[k],
+            "error": self._psi - self._ym[k],
+            "bias": beta,
+            "bias_deg": beta / DEG,
+            "bias_saturated": saturated,
+            "force": self._force_mean[0] + beta * self._force_mean[1],
+            "moment": self._moment_mean[0] + beta * self._moment_mean[1],
+            "v": self._v,
+            "yaw_rate": self._yaw_rate,
+            "X": self._X,
+            "Y": self._Y,
+        }
+
+    # ------------------------------------------------------------------ diagnostics, rendering
+    def last_interval(self, n_points: int = 33) -> IntersampleResponse:
+        """Exact states, net fin force and moment inside the last decision interval (true plant)."""
+        if self._last_interval is None:
+            raise RuntimeError("last_interval() needs at least one step() since reset()")
+        x0, beta, t0 = self._last_interval
+        return self.true_model.intersample(np.array(x0), beta, t0, n_points)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        h = np.array(self._history)
+        t, psi, ref, X, Y = h.T
+        return render_panels(
+            [
+                Panel([(t, ref / DEG, (200, 60, 60)), (t, psi / DEG, (30, 80, 200))]),
+                Panel([(Y, X, (30, 140, 60))], equal_axes=True),
+            ]
+        )
+
+
+_KEYWORDS = tuple(name for name in inspect.signature(BAUVYawEnv.__init__).parameters if name not in ("self", "unknown"))
+
+
+def _require(ok: bool, message: str, value: object) -> None:
+    if not ok:
+        raise ValueError(f"{message}, got {value!r}")
+
+
+def _action_value(action: Any) -> float:
+    """The scalar normalized action, or ValueError naming the expected shape and range."""
+    if type(action) is np.ndarray and action.shape == (1,):
+        a = float(action[0])
+    else:
+        try:
+            arr = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be a float array of shape (1,) in [-1, 1], got {action!r}") from None
+        if arr.shape not in ((1,), ()):
+            raise ValueError(f"action must have shape (1,) (values in [-1, 1]), got shape {arr.shape}")
+        a = float(arr.reshape(-1)[0])
+    if not math.isfinite(a):
+        raise ValueError(f"action must be finite, in [-1, 1], shape (1,); got {a}")
+    return a

@@ -1,0 +1,197 @@
+"""Heading reference commands ``r(kT)`` for the BAUV yaw environment (radians, seconds).
+
+The thesis's command generators (sections 4.3, 5.3, 6.4) and a randomized generator for
+training. Each command gives the whole sequence ``r(0), r(T), ..., r(nT)`` at once, so the
+environment looks it up per step instead of recomputing it. The reference-model output is
+``y_m[(k+1)T] = r(kT)`` (W_m(z) = 1/z, (4.8)-(4.9)) with ``y_m(0) = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "SetPoint",
+    "Sinusoid",
+    "Turn",
+    "RandomCommand",
+    "Command",
+    "COMMAND_KINDS",
+    "make_command",
+    "reference_output",
+]
+
+
+def _check_finite(obj: object) -> None:
+    for f in fields(obj):  # type: ignore[arg-type]
+        value = getattr(obj, f.name)
+        if isinstance(value, float | int) and not math.isfinite(value):
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SetPoint:
+    """Exponentially shaped set point ``r(kT) = [1 - exp(-rate * s_k * (k - delay) T)] target``.
+
+    ``s_k = min(ramp_cap, ramp_step * k)`` when ``ramp_step`` is given (the command shaping of
+    section 6.4, "tau incremented in steps of 0.01 from 0 to 1"), else ``s_k = 1``.
+    ``delay`` is in samples (section 4.3 uses ``k - 1``). ``target`` [rad], ``rate`` [1/s].
+    """
+
+    target: float
+    rate: float
+    delay: int = 0
+    ramp_step: float | None = None
+    ramp_cap: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        if self.rate <= 0:
+            raise ValueError(f"SetPoint.rate must be > 0 (1/s), got {self.rate}")
+        if self.ramp_step is not None and self.ramp_step <= 0:
+            raise ValueError(f"SetPoint.ramp_step must be > 0 or None, got {self.ramp_step}")
+
+    def sequence(self, n_steps: int, T: float) -> np.ndarray:
+        k = np.arange(n_steps + 1, dtype=float)
+        s = 1.0 if self.ramp_step is None else np.minimum(self.ramp_cap, self.ramp_step * k)
+        return (1.0 - np.exp(-self.rate * s * (k - self.delay) * T)) * self.target
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    """``r(kT) = amplitude [1 - exp(-ramp_rate kT)] sin(angular_frequency kT + phase)``.
+
+    ``ramp_rate=None`` gives the plain sinusoid of section 4.3 (case A2). ``amplitude`` [rad],
+    ``angular_frequency`` [rad/s], ``ramp_rate`` [1/s].
+    """
+
+    amplitude: float
+    angular_frequency: float = 1.0
+    ramp_rate: float | None = None
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        if self.angular_frequency <= 0:
+            raise ValueError(f"Sinusoid.angular_frequency must be > 0 (rad/s), got {self.angular_frequency}")
+        if self.ramp_rate is not None and self.ramp_rate <= 0:
+            raise ValueError(f"Sinusoid.ramp_rate must be > 0 or None, got {self.ramp_rate}")
+
+    def sequence(self, n_steps: int, T: float) -> np.ndarray:
+        t = np.arange(n_steps + 1) * T
+        envelope = 1.0 if self.ramp_rate is None else 1.0 - np.exp(-self.ramp_rate * t)
+        return self.amplitude * envelope * np.sin(self.angular_frequency * t + self.phase)
+
+
+@dataclass(frozen=True)
+class Turn:
+    """Constant-rate turn ``r(kT) = rate kT`` [rad], optionally held at ``final`` [rad]."""
+
+    rate: float
+    final: float | None = None
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        if self.rate == 0:
+            raise ValueError("Turn.rate must be non-zero (rad/s)")
+        if self.final is not None and self.final * self.rate <= 0:
+            raise ValueError("Turn.final must have the sign of Turn.rate")
+
+    def sequence(self, n_steps: int, T: float) -> np.ndarray:
+        r = self.rate * np.arange(n_steps + 1) * T
+        if self.final is not None:
+            r = np.clip(r, min(0.0, self.final), max(0.0, self.final))
+        return r
+
+
+@dataclass(frozen=True)
+class RandomCommand:
+    """Randomized training commands: one of set point, sinusoid or turn per episode.
+
+    Drawn from the environment's ``np_random`` at every reset (so ``reset(seed=...)``
+    reproduces it). Ranges: set-point target uniform in ``+-max_heading`` with rate in
+    ``rate_range``; sinusoid amplitude up to ``max_heading/2``, angular frequency in
+    ``frequency_range``, ramp rate in ``rate_range``; turn rate up to ``max_turn_rate``.
+    """
+
+    max_heading: float = math.radians(60.0)
+    rate_range: tuple[float, float] = (0.05, 0.5)
+    frequency_range: tuple[float, float] = (0.1, 1.0)
+    max_turn_rate: float = math.radians(4.0)
+    kinds: tuple[str, ...] = ("setpoint", "sinusoid", "turn")
+
+    def __post_init__(self) -> None:
+        bad = sorted(set(self.kinds) - {"setpoint", "sinusoid", "turn"})
+        if bad or not self.kinds:
+            raise ValueError(f"RandomCommand.kinds must be a non-empty subset of setpoint, sinusoid, turn; got {bad}")
+        if self.max_heading <= 0 or self.max_turn_rate <= 0:
+            raise ValueError("RandomCommand.max_heading and max_turn_rate must be > 0")
+        for name in ("rate_range", "frequency_range"):
+            lo, hi = getattr(self, name)
+            if not (0 < lo <= hi):
+                raise ValueError(f"RandomCommand.{name} must satisfy 0 < low <= high, got {(lo, hi)}")
+
+    def sample(self, rng: np.random.Generator) -> SetPoint | Sinusoid | Turn:
+        kind = self.kinds[int(rng.integers(len(self.kinds)))]
+        if kind == "setpoint":
+            return SetPoint(
+                target=float(rng.uniform(-self.max_heading, self.max_heading)),
+                rate=float(rng.uniform(*self.rate_range)),
+            )
+        if kind == "sinusoid":
+            return Sinusoid(
+                amplitude=float(rng.uniform(0.1, 0.5) * self.max_heading),
+                angular_frequency=float(rng.uniform(*self.frequency_range)),
+                ramp_rate=float(rng.uniform(*self.rate_range)),
+            )
+        rate = float(rng.uniform(0.25, 1.0) * self.max_turn_rate * rng.choice((-1.0, 1.0)))
+        return Turn(rate=rate)
+
+
+Command = SetPoint | Sinusoid | Turn | RandomCommand
+COMMAND_KINDS: dict[str, type] = {
+    "setpoint": SetPoint,
+    "sinusoid": Sinusoid,
+    "turn": Turn,
+    "random": RandomCommand,
+}
+
+
+def make_command(spec: Command | str | dict[str, Any]) -> Command:
+    """Build a command from an instance, a kind name (``"random"``) or a dict with ``kind``.
+
+    Example: ``make_command({"kind": "setpoint", "target": 0.1745, "rate": 0.1})``.
+    """
+    if isinstance(spec, SetPoint | Sinusoid | Turn | RandomCommand):
+        return spec
+    if isinstance(spec, str):
+        spec = {"kind": spec}
+    if not isinstance(spec, dict):
+        raise TypeError(
+            f"command must be a command object, a kind name or a dict with 'kind'; got {type(spec).__name__}"
+        )
+    params = dict(spec)
+    kind = params.pop("kind", None)
+    if kind not in COMMAND_KINDS:
+        raise ValueError(f"unknown command kind {kind!r}; valid: {sorted(COMMAND_KINDS)}")
+    cls = COMMAND_KINDS[kind]
+    valid = [f.name for f in fields(cls)]
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown} for command {kind!r}; valid: {valid}")
+    try:
+        return cls(**params)
+    except TypeError as err:  # missing required parameter
+        raise ValueError(f"command {kind!r}: {err}; parameters: {valid}") from None
+
+
+def reference_output(command_sequence: np.ndarray) -> np.ndarray:
+    """Reference-model output ``y_m`` with ``y_m[k+1] = r[k]`` and ``y_m[0] = 0`` (W_m = 1/z)."""
+    y_m = np.empty_like(command_sequence)
+    y_m[0] = 0.0
+    y_m[1:] = command_sequence[:-1]
+    return y_m

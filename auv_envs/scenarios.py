@@ -1,0 +1,261 @@
+"""Named scenarios: every simulation case of the thesis, in one place.
+
+A scenario fixes what the *environment* needs (plant configuration, command, duration) in
+``env_kwargs``, and records what the thesis used on the *controller* side (``controllers``
+and ``design``, e.g. the initial-estimate uncertainty ``u`` with ``theta(0) = (1 - u) theta*``)
+plus the thesis's claim for the case. Environments read ``env_kwargs``; controllers and the
+evaluation script read ``design``; nobody copies these numbers elsewhere.
+
+Angles in radians, times in seconds, lengths in metres.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from auv_envs.references import SetPoint, Sinusoid, Turn
+
+__all__ = ["Scenario", "SCENARIOS", "get_scenario", "register_scenario", "scenario_names"]
+
+DEG = math.pi / 180.0
+T_BAUV = 0.125  # 1 fin cycle at 8 Hz: the decision interval of chapters 4-6
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One thesis case.
+
+    Attributes:
+        name: e.g. ``"ch4-A1"``.
+        env_id: the environment the case runs in (``"BAUVYaw-v0"`` or ``"DivePlane-v0"``).
+        title: one-line description.
+        env_kwargs: keyword arguments of the environment that define the case.
+        controllers: the thesis's controller(s) for the case (names for ``baselines.make``).
+        design: controller-side settings the thesis used (passed to ``baselines.make``).
+        claim: what the thesis reports for the case, in its own terms.
+        figure: the thesis figure of the case.
+    """
+
+    name: str
+    env_id: str
+    title: str
+    env_kwargs: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    controllers: tuple[str, ...] = ()
+    design: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    claim: str = ""
+    figure: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
+        object.__setattr__(self, "design", MappingProxyType(dict(self.design)))
+
+
+SCENARIOS: dict[str, Scenario] = {}
+
+
+def register_scenario(scenario: Scenario) -> Scenario:
+    """Add a scenario to the registry (names must be unique)."""
+    if scenario.name in SCENARIOS:
+        raise ValueError(f"scenario {scenario.name!r} is already registered")
+    SCENARIOS[scenario.name] = scenario
+    return scenario
+
+
+def scenario_names(pattern: str = "*", env_id: str | None = None) -> list[str]:
+    """Registered names matching a glob ``pattern`` (and ``env_id`` if given), in order."""
+    return [
+        n for n, s in SCENARIOS.items() if fnmatch.fnmatchcase(n, pattern) and (env_id is None or s.env_id == env_id)
+    ]
+
+
+def get_scenario(name: str, env_id: str | None = None) -> Scenario:
+    """The scenario called ``name``; raises ``ValueError`` listing the valid names."""
+    scenario = SCENARIOS.get(name)
+    if scenario is None or (env_id is not None and scenario.env_id != env_id):
+        raise ValueError(f"unknown scenario {name!r} for {env_id or 'any env'}; valid: {scenario_names(env_id=env_id)}")
+    return scenario
+
+
+def _bauv(
+    name: str,
+    title: str,
+    command: Any,
+    duration: float,
+    fin_offset: float,
+    controllers: tuple[str, ...],
+    uncertainty: float,
+    claim: str,
+    figure: str,
+) -> None:
+    register_scenario(
+        Scenario(
+            name=name,
+            env_id="BAUVYaw-v0",
+            title=title,
+            env_kwargs={"command": command, "duration": duration, "fin_offset": fin_offset},
+            controllers=controllers,
+            design={"uncertainty": uncertainty},
+            claim=claim,
+            figure=figure,
+        )
+    )
+
+
+# --- Chapter 4: state-feedback MRAC, d_f = 0.01 m, theta(0) = 0.5 theta* (section 4.3) -------
+_bauv(
+    "ch4-A1",
+    "Set point -5 deg, 50 % initial-estimate uncertainty",
+    SetPoint(target=-5 * DEG, rate=0.35, delay=1),
+    30.0,
+    0.01,
+    ("mrac-state",),
+    0.5,
+    "-5 deg reached in about 15 s with about 15 deg of bias",
+    "Fig. 4.2",
+)
+# Section 4.3 prints r = 3.5 (pi/180) sin(kT); the caption of Fig. 4.3 prints 3.5 sin(2 pi f kT),
+# which is identically zero at the samples kT = k/f: the text's sin(kT) (1 rad/s) is used.
+_bauv(
+    "ch4-A2",
+    "Sinusoid 3.5 deg at 1 rad/s, 50 % uncertainty",
+    Sinusoid(amplitude=3.5 * DEG, angular_frequency=1.0),
+    60.0,
+    0.01,
+    ("mrac-state",),
+    0.5,
+    "smooth tracking after initial transients with about 20 deg of bias",
+    "Fig. 4.3",
+)
+_bauv(
+    "ch4-A3",
+    "Turn at 4 deg/s (360 deg), 50 % uncertainty",
+    Turn(rate=4 * DEG),
+    100.0,
+    0.01,
+    ("mrac-state",),
+    0.5,
+    "almost circular track, about 30 deg of bias, full circle in under 100 s",
+    "Fig. 4.4",
+)
+
+# --- Chapter 5: output-feedback MRAC, d_f = 0.01 m (section 5.3) ------------------------------
+_ch5 = ("mrac-output",)
+_bauv(
+    "ch5-A1",
+    "Set point 10 deg (rate 0.1), 25 % uncertainty",
+    SetPoint(target=10 * DEG, rate=0.1),
+    80.0,
+    0.01,
+    _ch5,
+    0.25,
+    "10 deg reached in about 45 s with about 40 deg of bias",
+    "Fig. 5.2",
+)
+_bauv(
+    "ch5-A2",
+    "Set point 10 deg (rate 0.2), 50 % uncertainty",
+    SetPoint(target=10 * DEG, rate=0.2),
+    80.0,
+    0.01,
+    _ch5,
+    0.5,
+    "10 deg reached in about 25 s with about 20 deg of bias",
+    "Fig. 5.3",
+)
+_bauv(
+    "ch5-A3",
+    "Set point 10 deg (rate 0.3), 50 % uncertainty",
+    SetPoint(target=10 * DEG, rate=0.3),
+    80.0,
+    0.01,
+    _ch5,
+    0.5,
+    "faster command needs much more bias than ch5-A2",
+    "Fig. 5.4",
+)
+_bauv(
+    "ch5-A4",
+    "Ramped sinusoid 10 deg (ramp 0.2), 25 % uncertainty",
+    Sinusoid(amplitude=10 * DEG, angular_frequency=1.0, ramp_rate=0.2),
+    60.0,
+    0.01,
+    _ch5,
+    0.25,
+    "smooth tracking after initial transients with about 33 deg of bias",
+    "Fig. 5.5",
+)
+_bauv(
+    "ch5-A5",
+    "Ramped sinusoid 10 deg (ramp 0.2), 50 % uncertainty",
+    Sinusoid(amplitude=10 * DEG, angular_frequency=1.0, ramp_rate=0.2),
+    60.0,
+    0.01,
+    _ch5,
+    0.5,
+    "smooth tracking with less than 20 deg of bias",
+    "Fig. 5.6",
+)
+_bauv(
+    "ch5-A6",
+    "Ramped sinusoid 10 deg (ramp 0.4), 50 % uncertainty",
+    Sinusoid(amplitude=10 * DEG, angular_frequency=1.0, ramp_rate=0.4),
+    60.0,
+    0.01,
+    _ch5,
+    0.5,
+    "slightly more bias than ch5-A5",
+    "Fig. 5.7",
+)
+_bauv(
+    "ch5-A7",
+    "Turn at 2 deg/s (360 deg), 50 % uncertainty",
+    Turn(rate=2 * DEG),
+    200.0,
+    0.01,
+    _ch5,
+    0.5,
+    "almost circular track, about 20 deg of bias, full circle in under 200 s",
+    "Fig. 5.8",
+)
+
+# --- Chapter 6: indirect adaptive servoregulator, d_f = 0.03944 m (non-minimum phase) --------
+# Command shaping of section 6.4: r = [1 - exp(-0.04 tau kT)] psi*, "tau incremented in steps
+# of 0.01 from 0 to 1": read as tau_k = min(1, 0.01 k), i.e. tau reaches 1 after 100 samples.
+_ch6 = ("indirect-adaptive",)
+_bauv(
+    "ch6-A1",
+    "Set point 10 deg with shaped command, 20 % uncertainty (NMP plant)",
+    SetPoint(target=10 * DEG, rate=0.04, ramp_step=0.01, ramp_cap=1.0),
+    150.0,
+    0.03944,
+    _ch6,
+    0.2,
+    "10 deg reached in about 35 s with under 30 deg of bias; bias tends to 0",
+    "Fig. 6.3",
+)
+_bauv(
+    "ch6-A2",
+    "Set point 50 deg with shaped command, 20 % uncertainty (NMP plant)",
+    SetPoint(target=50 * DEG, rate=0.04, ramp_step=0.01, ramp_cap=1.0),
+    150.0,
+    0.03944,
+    _ch6,
+    0.2,
+    "50 deg reached in about 35 s with under 30 deg of bias; bias tends to 0",
+    "Fig. 6.4",
+)
+_bauv(
+    "ch6-A3",
+    "Turn at 1.3 deg/s (180 deg), 20 % uncertainty (NMP plant)",
+    Turn(rate=1.3 * DEG),
+    140.0,
+    0.03944,
+    _ch6,
+    0.2,
+    "180 deg turn in under 140 s, peak bias about 30 deg, later bias under 0.25 deg",
+    "Fig. 6.5",
+)

@@ -1,0 +1,47 @@
+"""Baseline controllers with the shared policy interface (see :mod:`baselines.base`).
+
+``baselines.make(name, env, **design)`` creates a policy by name; ``baselines.names()``
+lists the valid names.
+"""
+
+from __future__ import annotations
+
+import inspect
+from typing import Any
+
+import gymnasium as gym
+
+from baselines.base import Policy
+from baselines.heading_pd import HeadingPD
+
+__all__ = ["Policy", "make", "names", "register"]
+
+_REGISTRY: dict[str, type[Policy]] = {}
+
+
+def register(cls: type[Policy]) -> type[Policy]:
+    """Register a policy class under ``cls.name``."""
+    if not cls.name or cls.name in _REGISTRY:
+        raise ValueError(f"policy name {cls.name!r} is empty or already registered")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def names() -> list[str]:
+    """Valid names for :func:`make`."""
+    return sorted(_REGISTRY)
+
+
+def make(name: str, env: gym.Env, **design: Any) -> Policy:
+    """Create the policy ``name`` for ``env`` with design overrides ``design``."""
+    cls = _REGISTRY.get(name)
+    if cls is None:
+        raise ValueError(f"unknown controller {name!r}; valid: {names()}")
+    valid = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "env")]
+    unknown = sorted(set(design) - set(valid))
+    if unknown:
+        raise TypeError(f"unknown design parameter(s) {unknown} for {name!r}; valid: {valid}")
+    return cls(env, **design)
+
+
+register(HeadingPD)
