@@ -3,7 +3,7 @@
 Not a thesis controller: a fixed-gain reference point that shows the policy interface and
 how far plain feedback gets. Law, with the tracking target ``r(kT)`` (= ``y_m[(k+1)T]``):
 
-    beta = -sign(k_p) [K_psi (r(kT) - psi) - K_r psidot]
+    beta = sign(k_p) [K_psi (r(kT) - psi) - K_r psidot]
 
 ``psidot`` is the measured yaw rate in the ``"state"`` observation mode, and the backward
 difference ``(psi_k - psi_{k-1}) / T`` in the ``"output"`` mode (the per-row internal state).
@@ -40,7 +40,7 @@ class HeadingPD(Policy):
         self.heading_gain = float(heading_gain)
         self.rate_gain = float(rate_gain)
         self.T = self.env.T
-        self.direction = -float(np.sign(self.env.nominal_model.sampled_data().gain))
+        self.direction = float(np.sign(self.env.nominal_model.sampled_data().gain))
         self.max_bias = self.env.max_bias
 
     def initial_state(self, n: int) -> ControllerState:
