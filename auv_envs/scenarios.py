@@ -22,7 +22,7 @@ from auv_envs.references import SetPoint, Sinusoid, Turn
 __all__ = ["Scenario", "SCENARIOS", "get_scenario", "register_scenario", "scenario_names"]
 
 DEG = math.pi / 180.0
-T_BAUV = 0.125  # 1 fin cycle at 8 Hz: the decision interval of chapters 4-6
+EXPECTATION_RELATIONS = ("about", "below", "above")
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,9 @@ class Scenario:
         design: controller-side settings the thesis used (passed to ``baselines.make``).
         claim: what the thesis reports for the case, in its own terms.
         figure: the thesis figure of the case.
+        expected: the claim's numbers, ``{metric: (relation, value)}`` with metric names of
+            :mod:`baselines.metrics` in SI/radians and relation ``"about"``, ``"below"`` or
+            ``"above"`` (e.g. ``{"settling_time": ("about", 15.0)}``), for mechanical verdicts.
     """
 
     name: str
@@ -48,10 +51,14 @@ class Scenario:
     design: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
     claim: str = ""
     figure: str = ""
+    expected: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
-        object.__setattr__(self, "design", MappingProxyType(dict(self.design)))
+        for name in ("env_kwargs", "design", "expected"):
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+        for metric, (relation, _value) in self.expected.items():
+            if relation not in EXPECTATION_RELATIONS:
+                raise ValueError(f"{self.name}: relation of {metric!r} must be one of {EXPECTATION_RELATIONS}")
 
 
 SCENARIOS: dict[str, Scenario] = {}
@@ -90,6 +97,7 @@ def _bauv(
     uncertainty: float,
     claim: str,
     figure: str,
+    expected: dict[str, tuple[str, float]],
 ) -> None:
     register_scenario(
         Scenario(
@@ -101,6 +109,7 @@ def _bauv(
             design={"uncertainty": uncertainty},
             claim=claim,
             figure=figure,
+            expected=expected,
         )
     )
 
@@ -116,6 +125,7 @@ _bauv(
     0.5,
     "-5 deg reached in about 15 s with about 15 deg of bias",
     "Fig. 4.2",
+    {"settling_time": ("about", 15.0), "peak_control": ("about", 15 * DEG)},
 )
 # Section 4.3 prints r = 3.5 (pi/180) sin(kT); the caption of Fig. 4.3 prints 3.5 sin(2 pi f kT),
 # which is identically zero at the samples kT = k/f: the text's sin(kT) (1 rad/s) is used.
@@ -129,6 +139,7 @@ _bauv(
     0.5,
     "smooth tracking after initial transients with about 20 deg of bias",
     "Fig. 4.3",
+    {"peak_control": ("about", 20 * DEG)},
 )
 _bauv(
     "ch4-A3",
@@ -140,6 +151,7 @@ _bauv(
     0.5,
     "almost circular track, about 30 deg of bias, full circle in under 100 s",
     "Fig. 4.4",
+    {"peak_control": ("about", 30 * DEG)},
 )
 
 # --- Chapter 5: output-feedback MRAC, d_f = 0.01 m (section 5.3) ------------------------------
@@ -154,6 +166,7 @@ _bauv(
     0.25,
     "10 deg reached in about 45 s with about 40 deg of bias",
     "Fig. 5.2",
+    {"settling_time": ("about", 45.0), "peak_control": ("about", 40 * DEG)},
 )
 _bauv(
     "ch5-A2",
@@ -165,6 +178,7 @@ _bauv(
     0.5,
     "10 deg reached in about 25 s with about 20 deg of bias",
     "Fig. 5.3",
+    {"settling_time": ("about", 25.0), "peak_control": ("about", 20 * DEG)},
 )
 _bauv(
     "ch5-A3",
@@ -176,6 +190,7 @@ _bauv(
     0.5,
     "faster command needs much more bias than ch5-A2",
     "Fig. 5.4",
+    {},
 )
 _bauv(
     "ch5-A4",
@@ -187,6 +202,7 @@ _bauv(
     0.25,
     "smooth tracking after initial transients with about 33 deg of bias",
     "Fig. 5.5",
+    {"peak_control": ("about", 33 * DEG)},
 )
 _bauv(
     "ch5-A5",
@@ -198,6 +214,7 @@ _bauv(
     0.5,
     "smooth tracking with less than 20 deg of bias",
     "Fig. 5.6",
+    {"peak_control": ("below", 20 * DEG)},
 )
 _bauv(
     "ch5-A6",
@@ -209,6 +226,7 @@ _bauv(
     0.5,
     "slightly more bias than ch5-A5",
     "Fig. 5.7",
+    {},
 )
 _bauv(
     "ch5-A7",
@@ -220,6 +238,7 @@ _bauv(
     0.5,
     "almost circular track, about 20 deg of bias, full circle in under 200 s",
     "Fig. 5.8",
+    {"peak_control": ("about", 20 * DEG)},
 )
 
 # --- Chapter 6: indirect adaptive servoregulator, d_f = 0.03944 m (non-minimum phase) --------
@@ -236,6 +255,7 @@ _bauv(
     0.2,
     "10 deg reached in about 35 s with under 30 deg of bias; bias tends to 0",
     "Fig. 6.3",
+    {"settling_time": ("about", 35.0), "peak_control": ("below", 30 * DEG)},
 )
 _bauv(
     "ch6-A2",
@@ -247,6 +267,7 @@ _bauv(
     0.2,
     "50 deg reached in about 35 s with under 30 deg of bias; bias tends to 0",
     "Fig. 6.4",
+    {"settling_time": ("about", 35.0), "peak_control": ("below", 30 * DEG)},
 )
 _bauv(
     "ch6-A3",
@@ -258,4 +279,5 @@ _bauv(
     0.2,
     "180 deg turn in under 140 s, peak bias about 30 deg, later bias under 0.25 deg",
     "Fig. 6.5",
+    {"peak_control": ("about", 30 * DEG)},
 )

@@ -120,6 +120,15 @@ class BAUVYawEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
+    #: Which ``info`` keys hold the controlled output, its reference, the error, the physical
+    #: control [rad] and its saturation flag: read by the generic rollout and metrics code.
+    signal_names = {
+        "output": "psi",
+        "reference": "reference",
+        "error": "error",
+        "control": "bias",
+        "saturated": "bias_saturated",
+    }
 
     def __init__(
         self,
@@ -186,6 +195,7 @@ class BAUVYawEnv(gym.Env):
         self.nominal_model = BAUVYawModel(nominal_params, cycles_per_decision)
         self.T = self.nominal_model.T
         self.max_bias = float(max_bias)
+        self.control_limit = self.max_bias  # physical control for action = 1 (generic name)
         self.command = make_command(settings["command"])
         self.duration = float(settings["duration"])
         _require(
