@@ -135,6 +135,13 @@ class RandomCommand:
             if not (0 < lo <= hi):
                 raise ValueError(f"RandomCommand.{name} must satisfy 0 < low <= high, got {(lo, hi)}")
 
+    def max_abs(self, duration: float) -> float:
+        """Largest ``|r|`` any sampled command can reach within ``duration`` [s]."""
+        bound = self.max_heading if {"setpoint", "sinusoid"} & set(self.kinds) else 0.0
+        if "turn" in self.kinds:
+            bound = max(bound, self.max_turn_rate * duration)
+        return bound
+
     def sample(self, rng: np.random.Generator) -> SetPoint | Sinusoid | Turn:
         kind = self.kinds[int(rng.integers(len(self.kinds)))]
         if kind == "setpoint":

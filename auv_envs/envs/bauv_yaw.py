@@ -23,10 +23,13 @@ from auv_envs.references import RandomCommand, make_command, reference_output
 from auv_envs.rendering import Panel, render_panels
 from auv_envs.scenarios import Scenario, get_scenario
 
-__all__ = ["BAUVYawEnv"]
+__all__ = ["BAUVYawEnv", "draw_episode", "fin_mean_coefficients", "step_info", "step_outcome"]
 
 DEG = math.pi / 180.0
 OBSERVATION_MODES = ("state", "output")
+# Validity envelope of the linearized model (U = 0.7 m/s): leaving it terminates the episode.
+MAX_SWAY_SPEED = 5.0  # m/s
+MAX_YAW_RATE = 5.0  # rad/s
 OBSERVATION_FIELDS = {
     "state": ("v", "r", "psi", "psi_cmd", "psi_ref"),
     "output": ("psi", "psi_cmd", "psi_ref"),
@@ -60,7 +63,9 @@ class BAUVYawEnv(gym.Env):
     NaN/inf or a wrong shape raise ``ValueError`` and leave the state untouched.
 
     ## Observation Space
-    ``Box(-inf, inf, float32)``, radians and m/s, sampled at the decision instant kT:
+    ``Box(-high, high, float32)``, radians and m/s, sampled at the decision instant kT. The
+    bounds: 5 m/s for v, 5 rad/s for r, the command's largest ``|r(kT)|`` for ``psi_cmd`` and
+    ``psi_ref``, and that plus ``max_heading_error + pi`` for psi (unwrapped).
 
     | mode ``"state"`` | mode ``"output"`` | field     | meaning                              | unit  |
     |------------------|-------------------|-----------|--------------------------------------|-------|
@@ -87,7 +92,9 @@ class BAUVYawEnv(gym.Env):
     env's ``np_random``; random commands are drawn from it too.
 
     ## Episode End
-    * ``terminated``: ``|e| > max_heading_error`` (default 90 deg) or a non-finite state.
+    * ``terminated``: ``|e| > max_heading_error`` (default 90 deg), or the state leaves the
+      validity envelope of the linearized model (``|v| > 5 m/s`` or ``|r| > 5 rad/s``), or a
+      non-finite state.
     * ``truncated``: the scenario's duration is reached (``round(duration / T)`` steps).
 
     ## Arguments
@@ -213,8 +220,23 @@ class BAUVYawEnv(gym.Env):
         self.render_mode = render_mode
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        n_obs = len(self.observation_fields)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+        # Bounds: the command's largest |r|; psi stays within it plus the error bound until
+        # termination (plus pi of margin for the terminal step); v and r within the envelope.
+        if isinstance(self.command, RandomCommand):
+            command_bound = self.command.max_abs(self.duration)
+        else:
+            command_bound = float(np.max(np.abs(self.command.sequence(self.n_steps, self.T))))
+        command_bound = max(command_bound, 1e-3)
+        psi_bound = command_bound + self.max_heading_error + math.pi
+        bounds = {
+            "v": MAX_SWAY_SPEED,
+            "r": MAX_YAW_RATE,
+            "psi": psi_bound,
+            "psi_cmd": command_bound,
+            "psi_ref": command_bound,
+        }
+        high = np.array([bounds[f] for f in self.observation_fields], dtype=np.float32)
+        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
 
         self._fixed_true_model: BAUVYawModel | None = None
         if self.plant_factors is not None or wave is not None:
@@ -233,18 +255,17 @@ class BAUVYawEnv(gym.Env):
         self._Ad = tuple(float(v) for v in sd.Ad.ravel())
         self._Bd = tuple(float(v) for v in sd.Bd)
         self._du = tuple(float(v) for v in sd.du)
-        self._Ah = tuple(float(v) for v in sd.Ad_half.ravel())
-        self._Bh = tuple(float(v) for v in sd.Bd_half)
-        self._dh = tuple(float(v) for v in sd.du_half)
         self._Ew = tuple(float(v) for v in sd.Ew.ravel())
-        self._Eh = tuple(float(v) for v in sd.Ew_half.ravel())
+        # Rows for (v, psi) at the interior trapezoidal nodes of the position integral:
+        # (a_v0, a_v1, a_v2, b_v, d_v, a_p0, a_p1, a_p2, b_p, d_p, ew_v0, ew_v1, ew_p0, ew_p1).
+        self._nodes = tuple(
+            tuple(float(c) for c in (*Aj[0], Bj[0], dj[0], *Aj[2], Bj[2], dj[2], *Ej[0], *Ej[2]))
+            for Aj, Bj, dj, Ej in sd.node_maps
+        )
+        self._node_step = self.T / (len(sd.node_maps) + 1)
         self._wave_omega = 2.0 * math.pi * model.wave.frequency if model.wave is not None else 0.0
-        p = model.params
-        n = p.n_fins
-        # Cycle means of the net fin force and moment: the phi_0 = 1 Fourier terms (2.5).
-        self._force_mean = (n * p.f_a[0], n * p.f_b[0])
-        self._moment_mean = (n * (p.fin_offset * p.f_a[0] + p.m_a[0]), n * (p.fin_offset * p.f_b[0] + p.m_b[0]))
-        self._U = p.U
+        self._fin_means = fin_mean_coefficients(model.params)
+        self._U = model.params.U
 
     def _start_episode(self, command: Any) -> None:
         if command is None:  # random command: drawn at reset
@@ -265,12 +286,12 @@ class BAUVYawEnv(gym.Env):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"BAUVYaw-v0 reset takes no options, got {sorted(options)}")
-        if self.plant_uncertainty > 0.0:
-            factors = draw_plant_factors(self.plant_uncertainty, self.np_random)
-            true_params = perturb_parameters(self.nominal_model.params, factors)
-            self.true_model = BAUVYawModel(true_params, self.nominal_model.cycles_per_decision, self.wave)
-            self._load_plant(self.true_model)
-        command = self.command.sample(self.np_random) if isinstance(self.command, RandomCommand) else self.command
+        model, command = draw_episode(
+            self.np_random, self.command, self.nominal_model, self.plant_uncertainty, self.wave
+        )
+        if model is not None:
+            self.true_model = model
+            self._load_plant(model)
         self._start_episode(command)
         return self._observation(), self._info(0.0, False)
 
@@ -291,45 +312,46 @@ class BAUVYawEnv(gym.Env):
         nv = a00 * v + a01 * r + a02 * psi + b0 * beta + d0
         nr = a10 * v + a11 * r + a12 * psi + b1 * beta + d1
         npsi = a20 * v + a21 * r + a22 * psi + b2 * beta + d2
-        h00, h01, h02, _, _, _, h20, h21, h22 = self._Ah
-        c0, _, c2 = self._Bh
-        e0, _, e2 = self._dh
-        mv = h00 * v + h01 * r + h02 * psi + c0 * beta + e0
-        mpsi = h20 * v + h21 * r + h22 * psi + c2 * beta + e2
-        if self._wave_omega:
+        wave = self._wave_omega != 0.0
+        if wave:
             s, c = math.sin(self._wave_omega * t), math.cos(self._wave_omega * t)
             w = self._Ew
             nv += w[0] * s + w[1] * c
             nr += w[2] * s + w[3] * c
             npsi += w[4] * s + w[5] * c
-            w = self._Eh
-            mv += w[0] * s + w[1] * c
-            mpsi += w[4] * s + w[5] * c
-        # Position (2.7) by Simpson's rule on the exact states at t, t + T/2, t + T.
+        # Position (2.7): trapezoidal rule on the exact states at N equispaced nodes (exact for
+        # the fin harmonics, see SampledDataModel.node_maps).
         U = self._U
-        sixth = self.T / 6.0
-        cm, sm, cn, sn, c0_, s0_ = (
-            math.cos(mpsi),
-            math.sin(mpsi),
-            math.cos(npsi),
-            math.sin(npsi),
-            math.cos(psi),
-            math.sin(psi),
-        )
-        self._X += sixth * ((U * c0_ - v * s0_) + 4.0 * (U * cm - mv * sm) + (U * cn - nv * sn))
-        self._Y += sixth * ((U * s0_ + v * c0_) + 4.0 * (U * sm + mv * cm) + (U * sn + nv * cn))
+        cos0, sin0, cos1, sin1 = math.cos(psi), math.sin(psi), math.cos(npsi), math.sin(npsi)
+        x_rate = 0.5 * ((U * cos0 - v * sin0) + (U * cos1 - nv * sin1))
+        y_rate = 0.5 * ((U * sin0 + v * cos0) + (U * sin1 + nv * cos1))
+        for av0, av1, av2, bv, dv, ap0, ap1, ap2, bp, dp, wv0, wv1, wp0, wp1 in self._nodes:
+            vj = av0 * v + av1 * r + av2 * psi + bv * beta + dv
+            pj = ap0 * v + ap1 * r + ap2 * psi + bp * beta + dp
+            if wave:
+                vj += wv0 * s + wv1 * c
+                pj += wp0 * s + wp1 * c
+            cj, sj = math.cos(pj), math.sin(pj)
+            x_rate += U * cj - vj * sj
+            y_rate += U * sj + vj * cj
+        self._X += self._node_step * x_rate
+        self._Y += self._node_step * y_rate
         self._last_interval = ((v, r, psi), beta, t)
         self._v, self._yaw_rate, self._psi = nv, nr, npsi
         self._k = k1 = k + 1
 
-        err = npsi - self._ym[k1]
-        q = err / self.error_scale
-        reward = -(q * q + self.bias_weight * a * a)
         finite = math.isfinite(npsi) and math.isfinite(nv) and math.isfinite(nr)
-        terminated = (not finite) or abs(err) > self.max_heading_error
-        if terminated:  # charge the remaining steps at the bound's cost: ending early never pays
-            bound = self.max_heading_error / self.error_scale
-            reward = (reward if finite else -bound * bound) - bound * bound * (self.n_steps - k1)
+        reward, terminated = step_outcome(
+            npsi - self._ym[k1],
+            a,
+            nv,
+            nr,
+            finite,
+            self.n_steps - k1,
+            self.error_scale,
+            self.bias_weight,
+            self.max_heading_error,
+        )
         truncated = (not terminated) and k1 >= self.n_steps
         if self.render_mode is not None:
             self._history.append((k1 * self.T, npsi, self._ym[k1], self._X, self._Y))
@@ -347,22 +369,19 @@ class BAUVYawEnv(gym.Env):
 
     def _info(self, beta: float, saturated: bool) -> dict[str, Any]:
         k = self._k
-        return {
-            "time": k * self.T,
-            "psi": self._psi,
-            "reference": self._ym[k],
-            "command": self._r[k],
-            "error": self._psi - self._ym[k],
-            "bias": beta,
-            "bias_deg": beta / DEG,
-            "bias_saturated": saturated,
-            "force": self._force_mean[0] + beta * self._force_mean[1],
-            "moment": self._moment_mean[0] + beta * self._moment_mean[1],
-            "v": self._v,
-            "yaw_rate": self._yaw_rate,
-            "X": self._X,
-            "Y": self._Y,
-        }
+        return step_info(
+            k * self.T,
+            self._psi,
+            self._ym[k],
+            self._r[k],
+            beta,
+            saturated,
+            self._fin_means,
+            self._v,
+            self._yaw_rate,
+            self._X,
+            self._Y,
+        )
 
     # ------------------------------------------------------------------ diagnostics, rendering
     def last_interval(self, n_points: int = 33) -> IntersampleResponse:
@@ -386,6 +405,110 @@ class BAUVYawEnv(gym.Env):
 
 
 _KEYWORDS = tuple(name for name in inspect.signature(BAUVYawEnv.__init__).parameters if name not in ("self", "unknown"))
+
+
+# ---------------------------------------------------------------------- shared with the vector env
+# These run on Python floats (the single env) and on numpy arrays of rows (auv_envs.vector), so
+# both environments follow one rule and row i of the vector env reproduces a single env.
+def draw_episode(
+    rng: np.random.Generator,
+    command: Any,
+    nominal_model: BAUVYawModel,
+    plant_uncertainty: float,
+    wave: WaveDisturbance | None,
+) -> tuple[BAUVYawModel | None, Any]:
+    """The random draws of one reset, in this order: true-plant factors (if ``p > 0``), then the command.
+
+    Returns ``(true model or None if the plant is fixed, the episode's command)``.
+    """
+    model = None
+    if plant_uncertainty > 0.0:
+        factors = draw_plant_factors(plant_uncertainty, rng)
+        true_params = perturb_parameters(nominal_model.params, factors)
+        model = BAUVYawModel(true_params, nominal_model.cycles_per_decision, wave)
+    if isinstance(command, RandomCommand):
+        command = command.sample(rng)
+    return model, command
+
+
+def step_outcome(
+    error: Any,
+    action: Any,
+    v: Any,
+    yaw_rate: Any,
+    finite: Any,
+    steps_left: Any,
+    error_scale: float,
+    bias_weight: float,
+    max_heading_error: float,
+) -> tuple[Any, Any]:
+    """``(reward, terminated)`` of a step (see "Rewards" and "Episode End" of :class:`BAUVYawEnv`).
+
+    ``error`` is ``psi[(k+1)T] - y_m[(k+1)T]``, ``v``/``yaw_rate`` the new state, ``finite`` whether
+    the new state is finite, ``steps_left`` = ``n_steps - (k+1)``. Floats (with ``finite`` a bool)
+    or arrays of rows.
+    """
+    q = error / error_scale
+    reward = -(q * q + bias_weight * action * action)
+    bound = max_heading_error / error_scale
+    if isinstance(finite, bool):
+        terminated = (
+            (not finite) or abs(error) > max_heading_error or abs(v) > MAX_SWAY_SPEED or abs(yaw_rate) > MAX_YAW_RATE
+        )
+        if terminated:  # charge the remaining steps at the bound's cost: ending early never pays
+            reward = (reward if finite else -bound * bound) - bound * bound * steps_left
+        return reward, terminated
+    terminated = ~finite | (abs(error) > max_heading_error) | (abs(v) > MAX_SWAY_SPEED) | (abs(yaw_rate) > MAX_YAW_RATE)
+    if terminated.any():
+        reward = np.where(terminated, np.where(finite, reward, -bound * bound) - bound * bound * steps_left, reward)
+    return reward, terminated
+
+
+def fin_mean_coefficients(params: BAUVParameters) -> tuple[float, float, float, float]:
+    """``(F0, F1, M0, M1)``: cycle means ``F = F0 + beta F1`` [N], ``M = M0 + beta M1`` [N m] (2.5).
+
+    The phi_0 = 1 Fourier terms of the net fin force and moment.
+    """
+    p, n = params, params.n_fins
+    return (
+        n * p.f_a[0],
+        n * p.f_b[0],
+        n * (p.fin_offset * p.f_a[0] + p.m_a[0]),
+        n * (p.fin_offset * p.f_b[0] + p.m_b[0]),
+    )
+
+
+def step_info(
+    time: Any,
+    psi: Any,
+    reference: Any,
+    command: Any,
+    beta: Any,
+    saturated: Any,
+    fin_means: tuple[Any, Any, Any, Any],
+    v: Any,
+    yaw_rate: Any,
+    X: Any,
+    Y: Any,
+) -> dict[str, Any]:
+    """The ``info`` dict (keys listed in the class docstring) from the state after a step or reset."""
+    F0, F1, M0, M1 = fin_means
+    return {
+        "time": time,
+        "psi": psi,
+        "reference": reference,
+        "command": command,
+        "error": psi - reference,
+        "bias": beta,
+        "bias_deg": beta / DEG,
+        "bias_saturated": saturated,
+        "force": F0 + beta * F1,
+        "moment": M0 + beta * M1,
+        "v": v,
+        "yaw_rate": yaw_rate,
+        "X": X,
+        "Y": Y,
+    }
 
 
 def _require(ok: bool, message: str, value: object) -> None:

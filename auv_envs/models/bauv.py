@@ -295,10 +295,11 @@ class SampledDataModel:
     du: np.ndarray
     Ew: np.ndarray
     T: float
-    Ad_half: np.ndarray = field(repr=False)
-    Bd_half: np.ndarray = field(repr=False)
-    du_half: np.ndarray = field(repr=False)
-    Ew_half: np.ndarray = field(repr=False)
+    #: Affine maps ``(Ad_j, Bd_j, du_j, Ew_j)`` from ``x[k]`` to the exact state at the interior
+    #: quadrature nodes ``kT + j T / N``, ``j = 1..N-1`` (``N = 5 m_o``), for the position
+    #: integral (2.7): the trapezoidal rule on N equispaced nodes integrates the fin-driven
+    #: harmonics 1..4 of every fin cycle exactly, leaving only the slow part's O(h^2) error.
+    node_maps: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...] = field(repr=False, default=())
 
     @cached_property
     def transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
@@ -345,6 +346,11 @@ class SampledDataModel:
         return out
 
 
+#: Trapezoidal nodes per fin cycle for the position integral: N equispaced nodes integrate a
+#: trigonometric polynomial of degree < N over a period exactly; the fin series has degree 4.
+POSITION_NODES_PER_CYCLE = 5
+
+
 def sampled_data_model(
     params: BAUVParameters, cycles_per_decision: int = 1, wave: WaveDisturbance | None = None
 ) -> SampledDataModel:
@@ -358,9 +364,14 @@ def sampled_data_model(
         raise ValueError(f"cycles_per_decision must be a positive integer, got {cycles_per_decision!r}")
     T = int(cycles_per_decision) / params.fin_frequency
     Z = _augmented_generator(params, wave)
-    maps = [_affine_map(scipy.linalg.expm(Z * tau), params.n_harmonics) for tau in (T, T / 2)]
-    (Ad, Bd, du, Ew), (Ah, Bh, dh, Eh) = maps
-    return SampledDataModel(Ad, Bd, du, Ew, T, Ah, Bh, dh, Eh)
+    Ad, Bd, du, Ew = _affine_map(scipy.linalg.expm(Z * T), params.n_harmonics)
+    n_nodes = POSITION_NODES_PER_CYCLE * int(cycles_per_decision)
+    step = scipy.linalg.expm(Z * (T / n_nodes))
+    nodes, E = [], np.eye(Z.shape[0])
+    for _ in range(1, n_nodes):
+        E = step @ E
+        nodes.append(_affine_map(E, params.n_harmonics))
+    return SampledDataModel(Ad, Bd, du, Ew, T, tuple(nodes))
 
 
 def _affine_map(E: np.ndarray, n_harmonics: int) -> tuple[np.ndarray, ...]:

@@ -1,0 +1,333 @@
+"""BAUVYaw-v0: API semantics, checkers, determinism, episode end, bad input, physics."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import scipy.integrate
+
+import auv_envs  # noqa: F401  (registers the environments)
+from auv_envs.envs.bauv_yaw import BAUVYawEnv
+from auv_envs.references import SetPoint, Sinusoid, Turn
+from auv_envs.scenarios import scenario_names
+
+DEG = math.pi / 180
+
+
+def run(env: gym.Env, actions, seed: int | None = 0):
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, False, False, info)]
+    for a in actions:
+        out.append(env.step(np.array([a], dtype=np.float32)))
+        if out[-1][2] or out[-1][3]:
+            break
+    return out
+
+
+def test_registered_and_reachable_without_prior_import() -> None:
+    code = "import gymnasium as gym; e = gym.make('auv_envs:BAUVYaw-v0'); print(type(e.unwrapped).__name__)"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == "BAUVYawEnv"
+    assert "BAUVYaw-v0" in gym.registry
+
+
+@pytest.mark.parametrize("observation", ["state", "output"])
+@pytest.mark.parametrize("kwargs", [{}, {"plant_uncertainty": 0.4}, {"scenario": "ch6-A3", "render_mode": "rgb_array"}])
+def test_gymnasium_env_checker_passes_without_warnings(observation: str, kwargs: dict) -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("BAUVYaw-v0", observation=observation, **kwargs).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=False)
+
+
+@pytest.mark.parametrize("observation", ["state", "output"])
+def test_sb3_env_checker_passes_without_warnings(observation: str) -> None:
+    from stable_baselines3.common.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("BAUVYaw-v0", observation=observation), warn=True)
+
+
+def test_observation_fields_and_reference_model_delay() -> None:
+    env = gym.make("BAUVYaw-v0", scenario="ch5-A4")
+    out = run(env, [0.1] * 40)
+    obs = np.array([o[0] for o in out])
+    assert obs.shape[1] == 5 and obs.dtype == np.float32
+    # y_m[(k+1)T] = r(kT): the reference field of step k+1 equals the command field of step k.
+    np.testing.assert_array_equal(obs[1:, 4], obs[:-1, 3])
+    assert obs[0, 4] == 0.0
+    expected = Sinusoid(amplitude=10 * DEG, angular_frequency=1.0, ramp_rate=0.2).sequence(40, 0.125)
+    np.testing.assert_allclose(obs[:, 3], expected[: len(obs)].astype(np.float32))
+    out_env = gym.make("BAUVYaw-v0", scenario="ch5-A4", observation="output")
+    obs_out = np.array([o[0] for o in run(out_env, [0.1] * 40)])
+    np.testing.assert_array_equal(obs_out, obs[:, 2:])
+
+
+def test_step_is_the_exact_sampled_data_model() -> None:
+    env = gym.make("BAUVYaw-v0", scenario="ch4-A1")
+    sd = env.unwrapped.nominal_model.sampled_data()
+    actions = np.sin(np.arange(30) * 0.3) * 0.05
+    out = run(env, actions)
+    x = np.zeros(3)
+    for k, a in enumerate(actions):
+        x = sd.Ad @ x + sd.Bd * (float(np.float32(a)) * env.unwrapped.max_bias) + sd.du
+        info = out[k + 1][4]
+        np.testing.assert_allclose([info["v"], info["yaw_rate"], info["psi"]], x, rtol=1e-12, atol=1e-15)
+
+
+def test_position_kinematics_match_solve_ivp() -> None:
+    """X, Y of (2.7) over 40 steps against a tight integration of the full continuous system."""
+    env = BAUVYawEnv(scenario="ch4-A3")
+    params, T = env.nominal_model.params, env.T
+    actions = 0.02 * np.cos(np.arange(40) * 0.2)
+    out = run(env, actions)
+    assert len(out) == 41, "the episode must not end early for this comparison"
+    assert abs(out[-1][4]["psi"]) > 0.3  # heading changes enough for the kinematics to be nonlinear
+    A, B_v = env.nominal_model.continuous()
+    from auv_envs.models.bauv import fin_force_moment
+
+    state = np.zeros(5)  # v, r, psi, X, Y
+    for k, a in enumerate(actions):
+        beta = float(np.float32(a)) * env.max_bias
+
+        def rhs(t, s, beta=beta):
+            F, M = fin_force_moment(t, beta, params)
+            xd = A @ s[:3] + B_v @ np.array([F, M])
+            return np.r_[xd, params.U * np.cos(s[2]) - s[0] * np.sin(s[2]), params.U * np.sin(s[2]) + s[0] * np.cos(s[2])]
+
+        sol = scipy.integrate.solve_ivp(rhs, (k * T, (k + 1) * T), state, method="DOP853", rtol=1e-12, atol=1e-13)
+        state = sol.y[:, -1]
+    info = out[-1][4]
+    # Trapezoidal rule on 5 exact nodes per fin cycle: the fin harmonics are integrated
+    # exactly; what is left is the O(h^2) error of harmonics modulated by the slow heading
+    # drift: measured here at 2.6e-5 of the distance travelled (documented in
+    # docs/reproduction.md); the bound leaves a factor 2.
+    distance = params.U * info["time"]
+    assert math.hypot(info["X"] - state[3], info["Y"] - state[4]) <= 5e-5 * distance
+    assert info["psi"] == pytest.approx(state[2], rel=1e-8)
+
+
+def test_reset_with_seed_reproduces_randomized_episodes_bit_for_bit() -> None:
+    kwargs = {"plant_uncertainty": 0.5, "command": "random"}
+    actions = np.linspace(-0.5, 0.5, 60)
+    a = run(gym.make("BAUVYaw-v0", **kwargs), actions, seed=123)
+    b = run(gym.make("BAUVYaw-v0", **kwargs), actions, seed=123)
+    c = run(gym.make("BAUVYaw-v0", **kwargs), actions, seed=124)
+    for sa, sb in zip(a, b, strict=True):
+        np.testing.assert_array_equal(sa[0], sb[0])
+        assert sa[1:4] == sb[1:4] and sa[4] == sb[4]
+    assert any(not np.array_equal(sa[0], sc[0]) for sa, sc in zip(a, c, strict=False))
+    # The same env re-seeded reproduces as well.
+    env = gym.make("BAUVYaw-v0", **kwargs)
+    first = run(env, actions, seed=7)
+    run(env, actions, seed=99)
+    again = run(env, actions, seed=7)
+    for sa, sb in zip(first, again, strict=True):
+        np.testing.assert_array_equal(sa[0], sb[0])
+
+
+def test_plant_uncertainty_perturbs_true_plant_not_nominal_model() -> None:
+    env = BAUVYawEnv(plant_uncertainty=0.5)
+    nominal_before = env.nominal_model.sampled_data().Ad.copy()
+    env.reset(seed=1)
+    true_sd = env.true_model.sampled_data()
+    assert not np.allclose(true_sd.Ad, nominal_before)
+    np.testing.assert_array_equal(env.nominal_model.sampled_data().Ad, nominal_before)
+    fixed = BAUVYawEnv(plant_factors={"Y_v": 1.3})
+    assert fixed.true_model.params.Y_v == pytest.approx(1.3 * fixed.nominal_model.params.Y_v)
+
+
+def test_truncation_at_duration_not_termination() -> None:
+    env = gym.make("BAUVYaw-v0", command=SetPoint(target=0.0, rate=1.0), duration=2.0)
+    assert env.unwrapped.n_steps == 16
+    obs, _ = env.reset(seed=0)
+    for k in range(16):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(1, dtype=np.float32))
+        assert not terminated
+        assert truncated == (k == 15)
+    assert info["time"] == pytest.approx(2.0)
+
+
+def test_termination_on_error_bound_charges_remaining_steps() -> None:
+    env = BAUVYawEnv(command=SetPoint(target=0.0, rate=1.0), duration=100.0, max_heading_error=5 * DEG)
+    env.reset(seed=0)
+    k = 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(np.ones(1, dtype=np.float32))
+        k += 1
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert abs(info["error"]) > 5 * DEG
+    per_step = (info["error"] / env.error_scale) ** 2 + env.bias_weight
+    bound = (env.max_heading_error / env.error_scale) ** 2
+    assert reward == pytest.approx(-per_step - bound * (env.n_steps - k), rel=1e-9)
+    # Staying in the episode at the bound would cost at least as much: early exit never pays.
+    assert reward <= -bound * (env.n_steps - k)
+
+
+def test_actions_are_clipped_and_flagged() -> None:
+    a = run(gym.make("BAUVYaw-v0", scenario="ch4-A1"), [2.5] * 5)
+    b = run(gym.make("BAUVYaw-v0", scenario="ch4-A1"), [1.0] * 5)
+    np.testing.assert_array_equal(a[-1][0], b[-1][0])
+    assert a[-1][4]["bias_saturated"] and not b[-1][4]["bias_saturated"]
+    assert a[-1][4]["bias_deg"] == pytest.approx(60.0)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.array([np.nan], np.float32), np.array([np.inf]), np.zeros(2), np.zeros((1, 1)), "left", None, [0.1, 0.2]],
+)
+def test_bad_actions_raise_and_leave_state_untouched(bad) -> None:
+    env = gym.make("BAUVYaw-v0", scenario="ch4-A2").unwrapped
+    ref = gym.make("BAUVYaw-v0", scenario="ch4-A2").unwrapped
+    env.reset(seed=0)
+    ref.reset(seed=0)
+    env.step(np.array([0.3], np.float32))
+    ref.step(np.array([0.3], np.float32))
+    with pytest.raises(ValueError, match=r"shape \(1,\)|finite"):
+        env.step(bad)
+    o1 = env.step(np.array([-0.2], np.float32))
+    o2 = ref.step(np.array([-0.2], np.float32))
+    np.testing.assert_array_equal(o1[0], o2[0])
+    assert o1[4] == o2[4]
+
+
+def test_scalar_action_accepted() -> None:
+    env = gym.make("BAUVYaw-v0").unwrapped
+    env.reset(seed=0)
+    env.step(0.5)
+    env.step(np.float32(0.5))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"scenario": "ch9-A1"}, ValueError, "valid: .*ch4-A1"),
+        ({"observation": "full"}, ValueError, "state"),
+        ({"fin_frequency": 0.0}, ValueError, "fin_frequency"),
+        ({"fin_frequency": -8.0}, ValueError, "fin_frequency"),
+        ({"duration": -1.0}, ValueError, "duration"),
+        ({"duration": 0.01}, ValueError, "duration"),
+        ({"max_bias": 2.0}, ValueError, "max_bias"),
+        ({"plant_uncertainty": 1.0}, ValueError, "plant_uncertainty"),
+        ({"plant_factors": {"Yv": 1.1}}, ValueError, "valid"),
+        ({"command": "spiral"}, ValueError, "valid: .*setpoint"),
+        ({"command": {"kind": "turn", "speed": 1}}, ValueError, "valid"),
+        ({"command": {"kind": "setpoint", "target": 0.1, "rate": -1}}, ValueError, "rate"),
+        ({"cycles_per_decision": 0}, ValueError, "cycles_per_decision"),
+        ({"wave": {"frequency": 0.0}}, ValueError, "frequency"),
+        ({"fin_ofset": 0.02}, TypeError, "valid: .*fin_offset"),
+    ],
+)
+def test_invalid_construction_lists_valid_choices(kwargs: dict, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        gym.make("BAUVYaw-v0", **kwargs)
+
+
+def test_unsupported_render_mode_lists_valid_ones() -> None:
+    with pytest.raises(ValueError, match="rgb_array"):
+        BAUVYawEnv(render_mode="human")
+
+
+def test_scenarios_fix_offset_command_and_duration() -> None:
+    names = scenario_names(env_id="BAUVYaw-v0")
+    assert names == [f"ch4-A{i}" for i in (1, 2, 3)] + [f"ch5-A{i}" for i in range(1, 8)] + [
+        f"ch6-A{i}" for i in (1, 2, 3)
+    ]
+    env = gym.make("BAUVYaw-v0", scenario="ch5-A2").unwrapped
+    assert env.nominal_model.params.fin_offset == 0.01
+    assert env.command == SetPoint(target=10 * DEG, rate=0.2)
+    nmp = gym.make("BAUVYaw-v0", scenario="ch6-A3").unwrapped
+    assert nmp.nominal_model.params.fin_offset == 0.03944 and isinstance(nmp.command, Turn)
+    assert not nmp.nominal_model.sampled_data().is_minimum_phase
+    override = gym.make("BAUVYaw-v0", scenario="ch6-A3", duration=10.0).unwrapped
+    assert override.n_steps == 80
+
+
+def test_fin_offset_keyword_in_metres() -> None:
+    sd = gym.make("BAUVYaw-v0", fin_offset=0.03944).unwrapped.nominal_model.sampled_data()
+    assert sd.Ad.shape == (3, 3) and sd.Bd.shape == (3,) and sd.du.shape == (3,)
+    assert sd.poles.shape == (3,) and sd.zeros.shape == (2,) and sd.gain < 0
+    assert np.max(np.abs(sd.zeros)) > 1
+
+
+def test_wave_option_changes_motion_and_is_off_by_default() -> None:
+    actions = [0.0] * 24
+    calm = run(gym.make("BAUVYaw-v0", scenario="ch4-A1"), actions)
+    wave = {"force_amplitude": 5.0, "moment_amplitude": 0.5, "frequency": 3.0, "force_phase": 0.2}
+    wavy = run(gym.make("BAUVYaw-v0", scenario="ch4-A1", wave=wave), actions)
+    assert gym.make("BAUVYaw-v0").unwrapped.wave is None
+    assert abs(wavy[-1][4]["psi"] - calm[-1][4]["psi"]) > 1e-4
+
+
+def test_wave_at_fin_frequency_is_a_constant_sampled_disturbance() -> None:
+    """Remark 2: a wave at the fin frequency adds the same vector at every sample."""
+    wave = {"force_amplitude": 5.0, "moment_amplitude": 0.5, "frequency": 8.0, "force_phase": 0.7}
+    env = BAUVYawEnv(scenario="ch4-A1", wave=wave)
+    calm = BAUVYawEnv(scenario="ch4-A1")
+    env.reset(seed=0)
+    calm.reset(seed=0)
+    increments = []
+    for _ in range(10):
+        x_wave = env.step(np.zeros(1, np.float32))[4]
+        x_calm = calm.step(np.zeros(1, np.float32))[4]
+        increments.append(x_wave["psi"] - x_calm["psi"])
+    second_difference = np.diff(increments, 2)  # increments driven by a constant vector through Ad
+    assert np.max(np.abs(np.diff(increments))) > 1e-6
+    sd = env.true_model.sampled_data()
+    d_wave = sd.Ew @ np.array([0.0, 1.0])
+    z = np.zeros(3)
+    expected = []
+    for _ in range(10):
+        z = sd.Ad @ z + d_wave
+        expected.append(z[2])
+    np.testing.assert_allclose(increments, expected, rtol=1e-9, atol=1e-15)
+    assert second_difference.shape == (8,)
+
+
+def test_last_interval_is_consistent_with_the_step() -> None:
+    env = BAUVYawEnv(scenario="ch4-A1")
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError):
+        env.last_interval()
+    for _ in range(3):
+        _, _, _, _, info = env.step(np.array([0.4], np.float32))
+    resp = env.last_interval(9)
+    assert resp.t[0] == pytest.approx(2 * env.T) and resp.t[-1] == pytest.approx(3 * env.T)
+    np.testing.assert_allclose(resp.x[-1], [info["v"], info["yaw_rate"], info["psi"]], rtol=1e-10, atol=1e-14)
+    assert np.mean(resp.force[:-1]) == pytest.approx(info["force"], rel=0.3)  # coarse 8-point mean
+
+
+def test_render_rgb_array() -> None:
+    env = gym.make("BAUVYaw-v0", scenario="ch4-A3", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(50):
+        env.step(np.array([-0.3], np.float32))
+    img = env.render()
+    assert img.dtype == np.uint8 and img.shape == (300, 600, 3)
+    assert (img < 250).any(axis=2).sum() > 500  # lines were drawn
+    assert gym.make("BAUVYaw-v0").unwrapped.render() is None
+
+
+def test_step_after_truncation_raises() -> None:
+    env = BAUVYawEnv(duration=0.25)
+    env.reset(seed=0)
+    env.step(np.zeros(1, np.float32))
+    env.step(np.zeros(1, np.float32))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(1, np.float32))
+
+
+def test_reset_options_rejected() -> None:
+    with pytest.raises(ValueError, match="options"):
+        BAUVYawEnv().reset(seed=0, options={"x0": [0, 0, 0]})

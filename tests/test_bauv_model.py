@@ -1,0 +1,231 @@
+"""BAUV yaw plant: exact discretization, transfer function, thesis figures, perturbation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from auv_envs.models.bauv import (
+    PLANT_FACTOR_NAMES,
+    BAUVParameters,
+    BAUVYawModel,
+    WaveDisturbance,
+    draw_plant_factors,
+    fin_force_moment,
+    perturb_parameters,
+    sampled_data_model,
+)
+
+THESIS_POLES = (0.8715, 1.0000, 1.0864)
+
+
+def independent_rhs(params: BAUVParameters, beta: float, wave: WaveDisturbance | None = None):
+    """Right-hand side of (2.8) written out from the raw parameters (no model code reused)."""
+    p = params
+    mass = np.array([[p.m - p.Y_vdot, p.m * p.X_G - p.Y_rdot], [p.m * p.X_G - p.N_vdot, p.Iz - p.N_rdot]])
+    damping = np.array([[p.Y_v * p.U, p.Y_r * p.U - p.m * p.U], [p.N_v * p.U, p.N_r * p.U - p.m * p.X_G * p.U]])
+    w = 2 * np.pi * p.fin_frequency
+    fa, fb, ma, mb = (np.array(v) for v in (p.f_a, p.f_b, p.m_a, p.m_b))
+
+    def series(t: float, c: np.ndarray) -> float:
+        total = c[0]
+        for n in range(1, (len(c) - 1) // 2 + 1):
+            total += c[2 * n - 1] * np.sin(n * w * t) + c[2 * n] * np.cos(n * w * t)
+        return total
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        fy = series(t, fa) + beta * series(t, fb)
+        my = series(t, ma) + beta * series(t, mb)
+        F, M = p.n_fins * fy, p.n_fins * (p.fin_offset * fy + my)
+        if wave is not None:
+            ww = 2 * np.pi * wave.frequency * t
+            F += wave.force_amplitude * np.sin(ww + wave.force_phase)
+            M += wave.moment_amplitude * np.sin(ww + wave.moment_phase)
+        vr_dot = np.linalg.solve(mass, damping @ x[:2] + np.array([F, M]))
+        return np.array([vr_dot[0], vr_dot[1], x[1]])
+
+    return rhs
+
+
+def reference_solution(params, beta, x0, t0, T, t_eval=None, wave=None):
+    sol = scipy.integrate.solve_ivp(
+        independent_rhs(params, beta, wave),
+        (t0, t0 + T),
+        x0,
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-15,
+        t_eval=t_eval,
+    )
+    assert sol.success
+    return sol
+
+
+@pytest.mark.parametrize("fin_offset", [0.01, 0.03944])
+@pytest.mark.parametrize("beta", [0.0, 0.3, -0.6])
+def test_exact_discretization_matches_solve_ivp(fin_offset: float, beta: float) -> None:
+    params = BAUVParameters(fin_offset=fin_offset)
+    sd = sampled_data_model(params)
+    x0 = np.array([0.05, -0.02, 0.3])
+    t0 = 7 * sd.T  # any decision instant: phi(kT) = phi(0)
+    sol = reference_solution(params, beta, x0, t0, sd.T)
+    exact = sd.step(x0, beta)
+    assert np.linalg.norm(exact - sol.y[:, -1]) <= 1e-8 * np.linalg.norm(sol.y[:, -1])
+
+
+@pytest.mark.parametrize("fin_offset", [0.01, 0.03944])
+def test_intersample_response_matches_solve_ivp(fin_offset: float) -> None:
+    model = BAUVYawModel(BAUVParameters(fin_offset=fin_offset))
+    x0, beta, t0 = np.array([0.02, 0.01, -0.1]), 0.25, 3 * model.T
+    resp = model.intersample(x0, beta, t0, n_points=17)
+    sol = reference_solution(model.params, beta, x0, t0, model.T, t_eval=resp.t)
+    err = np.linalg.norm(resp.x - sol.y.T, axis=1)
+    assert np.all(err <= 1e-8 * np.linalg.norm(sol.y.T, axis=1))
+    # Force and moment at the intersample points: the Fourier series (2.5) directly.
+    w = 2 * np.pi * model.params.fin_frequency
+    fy = [np.dot(model.params.f_a, basis(t, w)) + beta * np.dot(model.params.f_b, basis(t, w)) for t in resp.t]
+    np.testing.assert_allclose(resp.force, fy, rtol=1e-12, atol=1e-12)
+
+
+def basis(t: float, w: float, n: int = 4) -> np.ndarray:
+    out = [1.0]
+    for k in range(1, n + 1):
+        out += [np.sin(k * w * t), np.cos(k * w * t)]
+    return np.array(out)
+
+
+def test_multi_cycle_decision_interval_matches_solve_ivp() -> None:
+    params = BAUVParameters()
+    sd = sampled_data_model(params, cycles_per_decision=3)
+    assert sd.T == pytest.approx(3 / 8)
+    x0 = np.array([0.0, 0.01, 0.0])
+    sol = reference_solution(params, 0.1, x0, 0.0, sd.T)
+    assert np.linalg.norm(sd.step(x0, 0.1) - sol.y[:, -1]) <= 1e-8 * np.linalg.norm(sol.y[:, -1])
+
+
+def test_wave_disturbance_is_exact_at_any_frequency() -> None:
+    wave = WaveDisturbance(force_amplitude=3.0, moment_amplitude=0.4, frequency=2.7, force_phase=0.3, moment_phase=-1)
+    params = BAUVParameters()
+    sd = sampled_data_model(params, wave=wave)
+    x0, beta, t0 = np.array([0.01, 0.0, 0.2]), -0.2, 5 * sd.T
+    ww = 2 * np.pi * wave.frequency * t0
+    exact = sd.step(x0, beta, np.array([np.sin(ww), np.cos(ww)]))
+    sol = reference_solution(params, beta, x0, t0, sd.T, wave=wave)
+    assert np.linalg.norm(exact - sol.y[:, -1]) <= 1e-8 * np.linalg.norm(sol.y[:, -1])
+
+
+def test_bd_equals_quadrature_of_4_5() -> None:
+    """(4.5): Bd = int_0^T e^{As} B Phi(-s) f_v ds, by adaptive quadrature (independent path)."""
+    params = BAUVParameters()
+    sd = sampled_data_model(params)
+    rhs0 = independent_rhs(params, 0.0)
+    rhs1 = independent_rhs(params, 1.0)
+    A = np.column_stack([rhs0(0.0, e) - rhs0(0.0, np.zeros(3)) for e in np.eye(3)])
+
+    def integrand(s: float) -> np.ndarray:
+        beta_part = rhs1(-s, np.zeros(3)) - rhs0(-s, np.zeros(3))  # B Phi(-s) f_v
+        return scipy.linalg.expm(A * s) @ beta_part
+
+    quad, _ = scipy.integrate.quad_vec(integrand, 0.0, sd.T, epsabs=1e-14, epsrel=1e-12)
+    np.testing.assert_allclose(sd.Bd, quad, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(sd.Ad, scipy.linalg.expm(A * sd.T), rtol=1e-12)
+
+
+def test_poles_match_thesis_to_four_decimals() -> None:
+    for fin_offset in (0.01, 0.03944):
+        poles = sampled_data_model(BAUVParameters(fin_offset=fin_offset)).poles
+        assert np.allclose(poles.imag, 0.0)
+        np.testing.assert_allclose(np.round(poles.real, 4), THESIS_POLES, atol=0)
+
+
+def test_zeros_minimum_phase_at_small_offset_and_nonminimum_phase_at_ch6_offset() -> None:
+    mp = sampled_data_model(BAUVParameters(fin_offset=0.01))
+    nmp = sampled_data_model(BAUVParameters(fin_offset=0.03944))
+    assert mp.is_minimum_phase and np.all(np.abs(mp.zeros) < 1)
+    assert not nmp.is_minimum_phase
+    assert np.sum(np.abs(nmp.zeros) > 1) == 1
+    # The small zero matches the thesis's -0.4 at d_f = 0.03944 m within 0.01.
+    assert np.min(np.abs(nmp.zeros.real + 0.4)) < 0.01
+
+
+def test_gain_close_to_thesis_with_one_fin_and_doubles_with_two() -> None:
+    one = sampled_data_model(BAUVParameters())
+    two = sampled_data_model(BAUVParameters(n_fins=2))
+    assert one.gain < 0
+    assert abs(one.gain / -0.0096 - 1) < 0.06  # the documented ~5 % difference
+    np.testing.assert_allclose(two.gain, 2 * one.gain, rtol=1e-12)
+    np.testing.assert_allclose(two.du, 2 * one.du, rtol=1e-12)
+    np.testing.assert_allclose(two.Ad, one.Ad, rtol=0, atol=0)
+
+
+def test_transfer_function_matches_state_space() -> None:
+    sd = sampled_data_model(BAUVParameters(fin_offset=0.03944))
+    C = np.array([0.0, 0.0, 1.0])
+    for z in (0.3 + 0.2j, -1.7, 2.5j, 1.1):
+        direct = C @ np.linalg.solve(z * np.eye(3) - sd.Ad, sd.Bd)
+        tf = np.polyval(sd.numerator, z) / np.polyval(sd.denominator, z)
+        assert abs(direct - tf) <= 1e-10 * abs(direct)
+    assert sd.gain == pytest.approx(C @ sd.Bd, rel=1e-12)
+
+
+def test_fin_force_is_linear_in_beta() -> None:
+    params = BAUVParameters(fin_offset=0.02, n_fins=2)
+    t = np.linspace(0, 0.125, 11)
+    f0, m0 = fin_force_moment(t, 0.0, params)
+    f1, m1 = fin_force_moment(t, 1.0, params)
+    f3, m3 = fin_force_moment(t, 0.3, params)
+    np.testing.assert_allclose(f3, f0 + 0.3 * (f1 - f0), atol=1e-12)
+    np.testing.assert_allclose(m3, m0 + 0.3 * (m1 - m0), atol=1e-12)
+    # Cycle mean of the force is n_fins * (f_a0 + beta f_b0).
+    tt = np.linspace(0, 0.125, 4001)[:-1]
+    assert np.mean(fin_force_moment(tt, 0.3, params)[0]) == pytest.approx(2 * (0.0 + 0.3 * 68.9975), rel=1e-9)
+
+
+def test_perturbation_scales_named_coefficients_only() -> None:
+    base = BAUVParameters()
+    pert = perturb_parameters(base, {"Y_v": 1.2, "f_b": 0.5})
+    assert pert.Y_v == pytest.approx(1.2 * base.Y_v)
+    np.testing.assert_allclose(pert.f_b, 0.5 * np.array(base.f_b))
+    assert pert.N_r == base.N_r and pert.f_a == base.f_a and pert.m == base.m
+    with pytest.raises(ValueError, match="valid"):
+        perturb_parameters(base, {"Y_q": 1.1})
+    with pytest.raises(ValueError, match="exactly one"):
+        perturb_parameters(base)
+
+
+def test_random_factors_within_bounds_and_reproducible() -> None:
+    a = draw_plant_factors(0.5, np.random.default_rng(3))
+    b = draw_plant_factors(0.5, np.random.default_rng(3))
+    assert a == b and set(a) == set(PLANT_FACTOR_NAMES)
+    assert all(0.5 <= v <= 1.5 for v in a.values())
+    with pytest.raises(ValueError, match=r"\[0, 1\)"):
+        draw_plant_factors(1.5, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"fin_frequency": 0.0}, "fin_frequency"),
+        ({"fin_frequency": -8.0}, "fin_frequency"),
+        ({"U": -0.7}, "U"),
+        ({"n_fins": 0}, "n_fins"),
+        ({"f_a": (1.0, 2.0)}, "same odd length"),
+        ({"Y_v": float("nan")}, "finite"),
+    ],
+)
+def test_invalid_parameters_raise(changes: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        BAUVParameters(**changes)
+
+
+def test_unknown_parameter_field_lists_valid_ones() -> None:
+    with pytest.raises(TypeError, match="valid"):
+        BAUVParameters().replace(Yv=1.0)
+
+
+def test_parameters_are_immutable() -> None:
+    params = BAUVParameters()
+    with pytest.raises(AttributeError):
+        params.U = 1.0  # type: ignore[misc]
