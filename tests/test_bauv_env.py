@@ -102,7 +102,8 @@ def test_position_kinematics_match_solve_ivp() -> None:
         def rhs(t, s, beta=beta):
             F, M = fin_force_moment(t, beta, params)
             xd = A @ s[:3] + B_v @ np.array([F, M])
-            return np.r_[xd, params.U * np.cos(s[2]) - s[0] * np.sin(s[2]), params.U * np.sin(s[2]) + s[0] * np.cos(s[2])]
+            c, sn = np.cos(s[2]), np.sin(s[2])
+            return np.r_[xd, params.U * c - s[0] * sn, params.U * sn + s[0] * c]
 
         sol = scipy.integrate.solve_ivp(rhs, (k * T, (k + 1) * T), state, method="DOP853", rtol=1e-12, atol=1e-13)
         state = sol.y[:, -1]
