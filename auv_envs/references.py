@@ -38,7 +38,8 @@ class SetPoint:
     """Exponentially shaped set point ``r(kT) = [1 - exp(-rate * s_k * (k - delay) T)] target``.
 
     ``s_k = min(ramp_cap, ramp_step * k)`` when ``ramp_step`` is given (the command shaping of
-    section 6.4, "tau incremented in steps of 0.01 from 0 to 1"), else ``s_k = 1``.
+    section 6.4, "tau incremented in steps of 0.01 from 0 to 1"; ``ramp_cap=None`` leaves it
+    uncapped), else ``s_k = 1``.
     ``delay`` is in samples (section 4.3 uses ``k - 1``). ``target`` [rad], ``rate`` [1/s].
     """
 
@@ -46,7 +47,7 @@ class SetPoint:
     rate: float
     delay: int = 0
     ramp_step: float | None = None
-    ramp_cap: float = 1.0
+    ramp_cap: float | None = 1.0
 
     def __post_init__(self) -> None:
         _check_finite(self)
@@ -54,10 +55,17 @@ class SetPoint:
             raise ValueError(f"SetPoint.rate must be > 0 (1/s), got {self.rate}")
         if self.ramp_step is not None and self.ramp_step <= 0:
             raise ValueError(f"SetPoint.ramp_step must be > 0 or None, got {self.ramp_step}")
+        if self.ramp_cap is not None and self.ramp_cap <= 0:
+            raise ValueError(f"SetPoint.ramp_cap must be > 0 or None, got {self.ramp_cap}")
 
     def sequence(self, n_steps: int, T: float) -> np.ndarray:
         k = np.arange(n_steps + 1, dtype=float)
-        s = 1.0 if self.ramp_step is None else np.minimum(self.ramp_cap, self.ramp_step * k)
+        if self.ramp_step is None:
+            s = 1.0
+        elif self.ramp_cap is None:
+            s = self.ramp_step * k
+        else:
+            s = np.minimum(self.ramp_cap, self.ramp_step * k)
         return (1.0 - np.exp(-self.rate * s * (k - self.delay) * T)) * self.target
 
 

@@ -47,6 +47,9 @@ class Policy(ABC):
         if not isinstance(self.action_space, gym.spaces.Box) or not isinstance(self.observation_space, gym.spaces.Box):
             raise TypeError("policies need Box observation and action spaces")
         self._obs_shape = tuple(self.observation_space.shape)
+        self._action_low = np.asarray(self.action_space.low, dtype=float)
+        self._action_high = np.asarray(self.action_space.high, dtype=float)
+        self._action_dtype = self.action_space.dtype
         self._state: ControllerState | None = None
         self._n = 0
         #: Counters of numerical events (solver failures, fallbacks, ...) for diagnostics.
@@ -82,7 +85,7 @@ class Policy(ABC):
                 f"observation must have shape {self._obs_shape} or (n, {', '.join(map(str, self._obs_shape))}); "
                 f"got {obs.shape}"
             )
-        if not np.all(np.isfinite(obs)):
+        if not np.isfinite(obs).all():
             raise ValueError("observation contains NaN or inf")
         obs2 = obs if batched else obs[None]
         n = obs2.shape[0]
@@ -97,10 +100,10 @@ class Policy(ABC):
                 for key, value in self._state.items():
                     value[starts] = fresh[key][starts]
         actions = np.asarray(self.act(obs2, self._state), dtype=float).reshape(n, -1)
-        if not np.all(np.isfinite(actions)):  # a controller bug, never a silent NaN action
+        if not np.isfinite(actions).all():  # a controller bug, never a silent NaN action
             raise FloatingPointError(f"{self!r} produced a non-finite action; diagnostics: {self.diagnostics}")
-        low, high = self.action_space.low, self.action_space.high
-        actions = np.clip(actions, low, high).astype(self.action_space.dtype)
+        # Into the action space (the actuator limit); np.minimum/maximum are cheaper than np.clip.
+        actions = np.minimum(np.maximum(actions, self._action_low), self._action_high).astype(self._action_dtype)
         return (actions if batched else actions[0]), None
 
     def __repr__(self) -> str:

@@ -180,8 +180,10 @@ def test_actions_are_clipped_and_flagged() -> None:
     a = run(gym.make("BAUVYaw-v0", scenario="ch4-A1"), [2.5] * 5)
     b = run(gym.make("BAUVYaw-v0", scenario="ch4-A1"), [1.0] * 5)
     np.testing.assert_array_equal(a[-1][0], b[-1][0])
-    assert a[-1][4]["bias_saturated"] and not b[-1][4]["bias_saturated"]
+    assert a[-1][4]["bias_saturated"] and b[-1][4]["bias_saturated"]  # both at the stop
     assert a[-1][4]["bias_deg"] == pytest.approx(60.0)
+    c = run(gym.make("BAUVYaw-v0", scenario="ch4-A1"), [0.999] * 5)
+    assert not c[-1][4]["bias_saturated"]
 
 
 @pytest.mark.parametrize(

@@ -30,6 +30,7 @@ OBSERVATION_MODES = ("state", "output")
 # Validity envelope of the linearized model (U = 0.7 m/s): leaving it terminates the episode.
 MAX_SWAY_SPEED = 5.0  # m/s
 MAX_YAW_RATE = 5.0  # rad/s
+SATURATION_THRESHOLD = 1.0 - 1e-6  # |action| at or above this: the bias is at max_bias
 OBSERVATION_FIELDS = {
     "state": ("v", "r", "psi", "psi_cmd", "psi_ref"),
     "output": ("psi", "psi_cmd", "psi_ref"),
@@ -59,7 +60,8 @@ class BAUVYawEnv(gym.Env):
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: the normalized bias angle; ``beta = action * max_bias``
     [rad] (default ``max_bias`` = 60 deg, enough for every thesis case unsaturated). Finite
-    actions outside [-1, 1] are clipped (the actuator limit; ``info["bias_saturated"]``).
+    actions outside [-1, 1] are clipped (the actuator limit); ``info["bias_saturated"]`` is
+    true when the applied bias is at the limit (``|action| >= 1``).
     NaN/inf or a wrong shape raise ``ValueError`` and leave the state untouched.
 
     ## Observation Space
@@ -297,9 +299,11 @@ class BAUVYawEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = _action_value(action)
-        saturated = a > 1.0 or a < -1.0
-        if saturated:
+        if a > 1.0 or a < -1.0:
             a = 1.0 if a > 1.0 else -1.0
+        # At the stop (float32 rounding of +-1 included): policies clip to the action space
+        # themselves, so "saturated" means the bias sits at the limit, not that it was clipped here.
+        saturated = abs(a) >= SATURATION_THRESHOLD
         if self._k >= self.n_steps:
             raise RuntimeError("step() called after the episode ended; call reset()")
         beta = a * self.max_bias
