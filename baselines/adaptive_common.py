@@ -1,0 +1,262 @@
+"""Pieces shared by the adaptive yaw controllers of thesis chapters 4-6.
+
+* ideal parameters from the *nominal* sampled-data model (4.6): model matching for the
+  state-feedback MRAC (4.10)-(4.16), for the output-feedback MRAC (5.9)-(5.13), and the
+  identifier parametrization of the indirect scheme (6.3)-(6.10);
+* the normalized-gradient update of the two direct MRAC laws, (4.22)-(4.25) = (5.19)-(5.22);
+* checks of the environment and design inputs, and a per-step history recorder.
+
+Everything is in radians and seconds; arrays carry a leading batch dimension ``n``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.signal
+
+from auv_envs.models.bauv import SampledDataModel
+
+__all__ = [
+    "STATE_FIELDS",
+    "OUTPUT_FIELDS",
+    "History",
+    "check_fields",
+    "check_uncertainty",
+    "check_positive",
+    "check_stable_roots",
+    "nominal_sampled_data",
+    "state_feedback_matching",
+    "output_feedback_matching",
+    "disturbance_numerator",
+    "identifier_parameters",
+    "mrac_gradient_step",
+    "rowdot",
+]
+
+STATE_FIELDS = ("v", "r", "psi", "psi_cmd", "psi_ref")
+OUTPUT_FIELDS = ("psi", "psi_cmd", "psi_ref")
+_C = np.array([[0.0, 0.0, 1.0]])  # psi = C x, (4.1)
+
+
+def _einsum_rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+#: Row-wise dot product over the last axis (``np.vecdot`` of numpy >= 2, the fastest small-array path).
+rowdot = getattr(np, "vecdot", _einsum_rowdot)
+
+
+# ---------------------------------------------------------------------------- input checks
+def check_fields(env: Any, fields: tuple[str, ...], name: str) -> None:
+    """ValueError unless ``env`` is a BAUVYaw-v0 env whose observation has ``fields``."""
+    got = getattr(env, "observation_fields", None)
+    if got != fields or not hasattr(env, "nominal_model"):
+        mode = "state" if fields == STATE_FIELDS else "output"
+        raise ValueError(
+            f"{name} needs a BAUVYaw-v0 environment with observation={mode!r} (fields {fields}); "
+            f"got observation fields {got}"
+        )
+
+
+def check_uncertainty(uncertainty: float) -> float:
+    """The initial-estimate uncertainty ``u`` (theta(0) = (1 - u) theta*), finite in (-1, 1)."""
+    u = _finite(uncertainty, "uncertainty")
+    if not -1.0 < u < 1.0:
+        raise ValueError(f"uncertainty must be in (-1, 1) (theta(0) = (1 - u) theta*), got {uncertainty!r}")
+    return u
+
+
+def check_positive(value: float, label: str, upper: float = math.inf) -> float:
+    """A finite number in (0, upper), else ValueError naming ``label``."""
+    v = _finite(value, label)
+    if not 0.0 < v < upper:
+        raise ValueError(f"{label} must be in (0, {upper}), got {value!r}")
+    return v
+
+
+def check_stable_roots(roots: Any, degree: int, label: str) -> np.ndarray:
+    """Monic polynomial coefficients (highest power first) with the given roots, all in |z| < 1."""
+    try:
+        r = np.asarray(roots, dtype=complex).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{label} must be {degree} numbers (polynomial roots), got {roots!r}") from None
+    if r.shape != (degree,) or not np.all(np.isfinite(r)):
+        raise ValueError(f"{label} must be {degree} finite roots, got {roots!r}")
+    if np.any(np.abs(r) >= 1.0):
+        raise ValueError(f"{label} must lie strictly inside the unit disk, got {roots!r}")
+    coeffs = np.poly(r)
+    if np.max(np.abs(coeffs.imag)) > 1e-12:
+        raise ValueError(f"{label}: complex roots must come in conjugate pairs, got {roots!r}")
+    return coeffs.real.copy()
+
+
+def _finite(value: Any, label: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        raise TypeError(f"{label} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{label} must be finite, got {value!r}")
+    return v
+
+
+# ---------------------------------------------------------------------------- ideal parameters
+def nominal_sampled_data(env: Any) -> SampledDataModel:
+    """The sampled-data model (4.6) of the env's *nominal* plant (never the true one)."""
+    return env.nominal_model.sampled_data()
+
+
+def state_feedback_matching(sd: SampledDataModel) -> tuple[np.ndarray, float, float]:
+    """``(theta1*, theta2*, theta3*)`` of (4.10)-(4.16) for ``W_m(z) = 1/z``.
+
+    (4.12) asks ``C (zI - Ad - Bd theta1*^T)^-1 Bd theta2* = 1/z`` with ``theta2* = 1/k_p``.
+    State feedback keeps the zeros ``n(z)``, so the closed-loop characteristic polynomial must
+    be ``z n(z)`` (the plant zeros cancelled, one pole at 0): Ackermann's formula gives
+    ``theta1*`` (``u = theta1^T x``, i.e. ``K = -theta1^T``). (4.16) then cancels ``d_u``.
+    """
+    Ad, Bd = sd.Ad, sd.Bd
+    kp = sd.gain
+    target = np.polymul([1.0, 0.0], sd.numerator / kp)  # z n(z), monic
+    controllability = np.column_stack([Bd, Ad @ Bd, Ad @ Ad @ Bd])
+    phi = target[0] * Ad @ Ad @ Ad + target[1] * Ad @ Ad + target[2] * Ad + target[3] * np.eye(3)
+    K = np.linalg.solve(controllability.T, np.array([0.0, 0.0, 1.0])) @ phi  # e3^T Wc^-1 phi(Ad)
+    theta1 = -K
+    theta2 = 1.0 / kp
+    A_closed = Ad + np.outer(Bd, theta1)
+    theta3 = float(-theta2 * (_C @ np.linalg.solve(np.eye(3) - A_closed, sd.du))[0])
+    return theta1, float(theta2), theta3
+
+
+def output_feedback_matching(sd: SampledDataModel) -> np.ndarray:
+    """``theta* = (theta1* (2), theta2* (3), theta3*, theta4*)`` of (5.9)-(5.13), thesis order.
+
+    With the delay filters (5.6)-(5.7), ``omega_1 = (u(k-2), u(k-1))`` and
+    ``omega_2 = (y(k-2), y(k-1), y(k))``. Multiplying (5.10) by ``z^2`` gives
+    ``[z^2 - theta1^T (1, z)] d(z) - k_p n(z) theta2^T (1, z, z^2) = z^3 n(z)``, solved by
+    ``z^2 - theta1^T (1, z) = n(z)`` and ``k_p theta2^T (1, z, z^2) = d(z) - z^3``. ``theta3* =
+    1/k_p`` (5.9); ``theta4*`` makes the steady-state output offset (5.13) zero, computed from
+    the closed-loop 7-state system (5.8) as ``C_a (I - A_a)^-1 (B_a theta4* + d_a) = 0`` (the
+    thesis prints ``C_a (-A_a)^-1``; the final-value theorem gives ``(I - A_a)^-1``).
+    """
+    kp = sd.gain
+    n_monic = sd.numerator / kp  # (1, n1, n0)
+    d = sd.denominator  # (1, d2, d1, d0)
+    theta1 = np.array([-n_monic[2], -n_monic[1]])
+    theta2 = np.array([d[3], d[2], d[1]]) / kp
+    theta3 = 1.0 / kp
+    A_a, B_a, d_a = output_feedback_closed_loop(sd, theta1, theta2)
+    C_a = np.zeros(7)
+    C_a[2] = 1.0
+    inv_B = C_a @ np.linalg.solve(np.eye(7) - A_a, B_a)
+    inv_d = C_a @ np.linalg.solve(np.eye(7) - A_a, d_a)
+    theta4 = -inv_d / inv_B
+    return np.concatenate([theta1, theta2, [theta3, theta4]])
+
+
+def output_feedback_closed_loop(
+    sd: SampledDataModel, theta1: np.ndarray, theta2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A_a, B_a, d_a)`` of (5.8) for state ``X_c = (x, w_1, w_2a)`` and ``theta2 = (theta2a, theta20)``."""
+    A0 = np.array([[0.0, 1.0], [0.0, 0.0]])
+    b0 = np.array([0.0, 1.0])
+    Ad, Bd = sd.Ad, sd.Bd
+    C = _C[0]
+    theta2a, theta20 = theta2[:2], theta2[2]
+    A_a = np.zeros((7, 7))
+    A_a[:3, :3] = Ad + theta20 * np.outer(Bd, C)
+    A_a[:3, 3:5] = np.outer(Bd, theta1)
+    A_a[:3, 5:7] = np.outer(Bd, theta2a)
+    A_a[3:5, :3] = theta20 * np.outer(b0, C)
+    A_a[3:5, 3:5] = A0 + np.outer(b0, theta1)
+    A_a[3:5, 5:7] = np.outer(b0, theta2a)
+    A_a[5:7, :3] = np.outer(b0, C)
+    A_a[5:7, 5:7] = A0
+    B_a = np.concatenate([Bd, b0, np.zeros(2)])
+    d_a = np.concatenate([sd.du, np.zeros(4)])
+    return A_a, B_a, d_a
+
+
+def disturbance_numerator(sd: SampledDataModel) -> np.ndarray:
+    """Coefficients (highest first) of ``n_d(z) = C adj(zI - Ad) d_u`` (4.7): ``P y = Z beta + n_d [1]``."""
+    num, _den = scipy.signal.ss2tf(sd.Ad, sd.du[:, None], _C, np.zeros((1, 1)))
+    return np.asarray(num[0], dtype=float)
+
+
+def identifier_parameters(sd: SampledDataModel, lambdas: np.ndarray) -> np.ndarray:
+    """``theta* = (b0, b1, b2, lambda0 - a0, lambda1 - a1, lambda2 - a2, d*)`` of (6.8)-(6.10).
+
+    ``g(z) = (b2 z^2 + b1 z + b0) / (z^3 + a2 z^2 + a1 z + a0)`` (6.3) is the nominal
+    transfer function; ``d* = n_d(1)`` is the constant the disturbance ``d_u`` adds to (6.5)
+    (for a constant input sequence ``n_d(z)[1] = n_d(1)``). ``lambdas = (lambda0, lambda1,
+    lambda2)`` are the coefficients of ``Lambda(z)`` (6.6).
+    """
+    b2, b1, b0 = sd.numerator
+    _, a2, a1, a0 = sd.denominator
+    d_star = float(np.sum(disturbance_numerator(sd)))
+    l0, l1, l2 = lambdas
+    return np.array([b0, b1, b2, l0 - a0, l1 - a1, l2 - a2, d_star])
+
+
+# ---------------------------------------------------------------------------- adaptation law
+def mrac_gradient_step(
+    theta: np.ndarray,
+    rho: np.ndarray,
+    regressor_prev: np.ndarray,
+    control_prev: np.ndarray,
+    error: np.ndarray,
+    sign_kp: float,
+    gain: float,
+    rho_gain: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One normalized-gradient step (4.22)-(4.25) / (5.19)-(5.22) for ``W_m = 1/z``; batched.
+
+    ``theta`` (n, p) = theta(k); ``regressor_prev`` (n, p) = w(k-1); ``control_prev`` (n,) =
+    the bias *applied* at k-1; ``gain`` = g for ``Gamma = g I``. ``xi(k) = theta(k)^T w(k-1) -
+    beta_applied(k-1)``: equal to (4.22) when the actuator did not saturate (then
+    ``beta(k-1) = theta(k-1)^T w(k-1)``), and it keeps the error equation (4.24) exact when it
+    did, since ``e(k) = rho* [beta_applied(k-1) - theta*^T w(k-1)]`` (+ decaying terms).
+    Returns ``(theta(k+1), rho(k+1), epsilon(k), xi(k))``.
+    """
+    xi = rowdot(theta, regressor_prev) - control_prev
+    eps = error + rho * xi
+    scale = eps / (1.0 + rowdot(regressor_prev, regressor_prev) + xi * xi)  # eps / m^2
+    theta_next = theta - regressor_prev * ((sign_kp * gain) * scale)[:, None]
+    rho_next = rho - rho_gain * xi * scale
+    return theta_next, rho_next, eps, xi
+
+
+# ---------------------------------------------------------------------------- diagnostics
+class History:
+    """Per-step records of an adaptive policy (what ``policy.history`` returns).
+
+    ``record(**arrays)`` appends one step (arrays with leading batch dimension ``n``);
+    ``as_arrays()`` stacks them to ``{key: (steps, n, ...)}``. The records cover the steps
+    since every row last started an episode at the same time (a full reset).
+    """
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self._rows: dict[str, list[np.ndarray]] = {}
+
+    def clear(self) -> None:
+        self._rows = {}
+
+    def record(self, **arrays: np.ndarray) -> None:
+        """Append one step. The arrays are kept by reference (the hot path): callers pass
+        arrays they will not modify afterwards (fresh results, or state arrays they replace)."""
+        if not self.enabled:
+            return
+        rows = self._rows
+        if not rows:
+            self._rows = {key: [value] for key, value in arrays.items()}
+            return
+        for key, value in arrays.items():
+            rows[key].append(value)
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        return {key: np.stack(values).astype(float) for key, values in self._rows.items()}
+
+    def __len__(self) -> int:
+        return len(next(iter(self._rows.values()))) if self._rows else 0

@@ -1,0 +1,149 @@
+"""``mrac-output``: output-feedback model-reference adaptive yaw control (thesis chapter 5).
+
+Uses only the heading psi and the reference information of the ``"output"`` observation.
+Filters (5.6)-(5.7) with ``A_0`` the 2x2 shift (``Lambda(z) = z^2``): ``w_1(k) = (u(k-2),
+u(k-1))``, ``w_2a(k) = (y(k-2), y(k-1))``. Law (5.14) ``beta(k) = theta(k)^T omega(k)`` with
+``omega(k) = (w_1, w_2a, y(k), y_m[(k+1)T] = r_cmd(k), 1)`` (5.15); augmented error
+(5.19)-(5.20) and normalized-gradient update (5.22) with ``m^2 = 1 + omega(k-1)^T omega(k-1) +
+xi(k)^2`` (:func:`baselines.adaptive_common.mrac_gradient_step`).
+
+Ideal parameters ``theta* = (theta1* (2), theta2* (3), theta3*, theta4*)`` (thesis order,
+:attr:`theta_star`) from the env's *nominal* sampled-data model by (5.9)-(5.13)
+(:func:`baselines.adaptive_common.output_feedback_matching`); ``theta(0) = (1 - u) theta*``,
+``rho(0) = (1 - u) rho*``, ``rho* = k_p``. Defaults of section 5.3: ``Gamma = 0.0001 (2/k_p°)
+I_7``, ``gamma = 0.002``, ``k_p° = 0.08``.
+
+The bias is returned as ``beta / max_bias``; the *applied* (clipped) bias feeds the filter
+``w_1`` and the error signal ``xi``, so controller and plant agree when saturated.
+
+Diagnostics after an episode: ``policy.history`` -> ``{key: (steps, n, ...)}`` with keys
+``theta`` (7), ``rho``, ``epsilon``, ``xi``, ``error`` (psi - y_m), ``beta`` (computed, rad),
+``saturated``, ``step``; ``policy.diagnostics`` counts ``saturation_events``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.adaptive_common import (
+    OUTPUT_FIELDS,
+    History,
+    check_fields,
+    check_positive,
+    check_uncertainty,
+    mrac_gradient_step,
+    nominal_sampled_data,
+    output_feedback_matching,
+    rowdot,
+)
+from baselines.base import ControllerState, Policy
+
+__all__ = ["MRACOutput"]
+
+
+class MRACOutput(Policy):
+    """Output-feedback MRAC (ch. 5); design keywords below, SI units / radians.
+
+    Args:
+        uncertainty: ``u`` in (-1, 1): ``theta(0) = (1 - u) theta*``, ``rho(0) = (1 - u) rho*``.
+        gain_fraction: ``c`` in ``Gamma = c (2 / kp_bound) I_7`` (section 5.3: 0.0001).
+        kp_bound: ``k_p°`` >= the nominal ``|k_p|``.
+        rho_gain: ``gamma`` in (0, 2) (section 5.3: 0.002).
+        record_history: keep :attr:`history`.
+    """
+
+    name = "mrac-output"
+    #: Environment keywords this policy needs (read by baselines.evaluate when it builds the env).
+    env_kwargs = {"observation": "output"}
+
+    def __init__(
+        self,
+        env: gym.Env,
+        uncertainty: float = 0.0,
+        gain_fraction: float = 0.0001,
+        kp_bound: float = 0.08,
+        rho_gain: float = 0.002,
+        record_history: bool = True,
+    ) -> None:
+        super().__init__(env)
+        check_fields(self.env, OUTPUT_FIELDS, self.name)
+        self.uncertainty = check_uncertainty(uncertainty)
+        self.gain_fraction = check_positive(gain_fraction, "gain_fraction", 1.0)
+        self.kp_bound = check_positive(kp_bound, "kp_bound")
+        self.rho_gain = check_positive(rho_gain, "rho_gain", 2.0)
+        sd = nominal_sampled_data(self.env)
+        self.kp = sd.gain
+        if self.kp_bound < abs(self.kp):
+            raise ValueError(f"kp_bound must be >= |k_p| = {abs(self.kp):.6g} of the nominal model (A.3)")
+        #: Ideal parameters (theta1* (2), theta2* (3), theta3*, theta4*) from the nominal model.
+        self.theta_star = output_feedback_matching(sd)
+        #: rho* = k_p.
+        self.rho_star = self.kp
+        self.sign_kp = float(np.sign(self.kp))
+        #: Gamma = gain * I_7.
+        self.gain = self.gain_fraction * (2.0 / self.kp_bound)
+        self.max_bias = float(self.env.max_bias)
+        self._history = History(bool(record_history))
+        self.diagnostics = {"saturation_events": 0}
+
+    @property
+    def history(self) -> dict[str, np.ndarray]:
+        """Per-step records ``{key: (steps, n, ...)}`` (see the module docstring)."""
+        return self._history.as_arrays()
+
+    def reset(self) -> None:
+        super().reset()
+        self._history.clear()
+
+    def initial_state(self, n: int) -> ControllerState:
+        scale = 1.0 - self.uncertainty
+        return {
+            "theta": np.tile(scale * self.theta_star, (n, 1)),
+            "rho": np.full(n, scale * self.rho_star),
+            # omega(k-1) = (u(k-3), u(k-2), y(k-3), y(k-2), y(k-1), r(k-1), 1), zero before k = 0; the
+            # filter states (5.6)-(5.7) of omega(k) are shifted out of it (applied biases).
+            "omega_prev": np.zeros((n, 7)),
+            "beta_prev": np.zeros(n),
+            "step": np.zeros(n),
+        }
+
+    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        n = observation.shape[0]
+        if state["step"][0] == 0.0 and not state["step"].any():
+            self._history.clear()
+        theta, rho = state["theta"], state["rho"]
+        psi = observation[:, 0]
+        error = psi - observation[:, 2]  # e(k) = y - y_m
+        theta_next, rho_next, eps, xi = mrac_gradient_step(
+            theta, rho, state["omega_prev"], state["beta_prev"], error, self.sign_kp, self.gain, self.rho_gain
+        )
+        previous = state["omega_prev"]
+        omega = np.empty((n, 7))
+        omega[:, 0] = previous[:, 1]  # w_1(k) = (u(k-2), u(k-1)), (5.6)
+        omega[:, 1] = state["beta_prev"]
+        omega[:, 2:4] = previous[:, 3:5]  # w_2a(k) = (y(k-2), y(k-1)), (5.7)
+        omega[:, 4] = psi
+        omega[:, 5] = observation[:, 1]  # y_m[(k+1)T] = r(kT)
+        omega[:, 6] = 1.0
+        beta = rowdot(theta, omega)  # (5.14) with theta(k)
+        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
+        saturated = applied != beta
+        if self._history.enabled:
+            self._history.record(
+                theta=theta,
+                rho=rho,
+                epsilon=eps,
+                xi=xi,
+                error=error,
+                beta=beta,
+                saturated=saturated,
+                step=state["step"],
+            )
+        count = np.count_nonzero(saturated)
+        if count:
+            self.diagnostics["saturation_events"] += count
+        state["theta"], state["rho"] = theta_next, rho_next
+        state["omega_prev"], state["beta_prev"] = omega, applied
+        state["step"] = state["step"] + 1.0
+        return (beta / self.max_bias)[:, None]

@@ -1,0 +1,140 @@
+"""``mrac-state``: state-feedback model-reference adaptive yaw control (thesis chapter 4).
+
+Law (4.18) ``beta(k) = theta(k)^T w(k)`` with ``w(k) = (v, r, psi, r_cmd(k), 1)`` (the state
+of (4.6), the command ``r(kT) = y_m[(k+1)T]`` and a constant), reference model
+``W_m(z) = 1/z`` (4.8)-(4.9), augmented error (4.22)-(4.23) and normalized-gradient update
+(4.25) with ``m^2 = 1 + w(k-1)^T w(k-1) + xi(k)^2`` (:func:`baselines.adaptive_common.mrac_gradient_step`).
+
+Ideal gains ``theta* = (theta1* (3), theta2*, theta3*)`` (thesis order, :attr:`theta_star`)
+come from the env's *nominal* sampled-data model by model matching (4.10)-(4.16); the
+initial estimates are ``theta(0) = (1 - u) theta*``, ``rho(0) = (1 - u) rho*`` with
+``rho* = k_p``. Defaults of section 4.3: ``Gamma = 0.4 (2/k_p°) I_5``, ``gamma = 1``,
+``k_p° = 0.08``, ``u = 0``; the thesis cases use ``u = 0.5`` (scenario ``design``).
+
+The bias is computed in radians and returned as ``beta / max_bias``; the bias the env will
+apply (clipped to ``+-max_bias``) enters the error signal ``xi`` of the next step, so the
+update stays consistent when the actuator saturates (saturation events are counted).
+
+Diagnostics after an episode: ``policy.history`` -> ``{key: (steps, n, ...)}`` with keys
+``theta`` (5), ``rho``, ``epsilon`` (augmented error (4.23)), ``xi``, ``error`` (psi - y_m),
+``beta`` (computed, rad), ``saturated``, ``step``; ``policy.diagnostics`` counts
+``saturation_events``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.adaptive_common import (
+    STATE_FIELDS,
+    History,
+    check_fields,
+    check_positive,
+    check_uncertainty,
+    mrac_gradient_step,
+    nominal_sampled_data,
+    rowdot,
+    state_feedback_matching,
+)
+from baselines.base import ControllerState, Policy
+
+__all__ = ["MRACState"]
+
+
+class MRACState(Policy):
+    """State-feedback MRAC (ch. 4); design keywords below, all in SI units / radians.
+
+    Args:
+        uncertainty: ``u`` in (-1, 1): ``theta(0) = (1 - u) theta*``, ``rho(0) = (1 - u) rho*``.
+        gain_fraction: ``c`` in ``Gamma = c (2 / kp_bound) I_5``; (0, 1) keeps ``Gamma < 2/k_p° I``.
+        kp_bound: ``k_p°``, an upper bound of ``|k_p|`` (must be >= the nominal ``|k_p|``).
+        rho_gain: ``gamma`` in (0, 2).
+        record_history: keep :attr:`history` (turn off for long batched Monte Carlo runs).
+    """
+
+    name = "mrac-state"
+
+    def __init__(
+        self,
+        env: gym.Env,
+        uncertainty: float = 0.0,
+        gain_fraction: float = 0.4,
+        kp_bound: float = 0.08,
+        rho_gain: float = 1.0,
+        record_history: bool = True,
+    ) -> None:
+        super().__init__(env)
+        check_fields(self.env, STATE_FIELDS, self.name)
+        self.uncertainty = check_uncertainty(uncertainty)
+        self.gain_fraction = check_positive(gain_fraction, "gain_fraction", 1.0)
+        self.kp_bound = check_positive(kp_bound, "kp_bound")
+        self.rho_gain = check_positive(rho_gain, "rho_gain", 2.0)
+        sd = nominal_sampled_data(self.env)
+        self.kp = sd.gain
+        if self.kp_bound < abs(self.kp):
+            raise ValueError(f"kp_bound must be >= |k_p| = {abs(self.kp):.6g} of the nominal model (A.3)")
+        theta1, theta2, theta3 = state_feedback_matching(sd)
+        #: Ideal parameters (theta1* (3), theta2*, theta3*) from the nominal model, (4.12)-(4.16).
+        self.theta_star = np.concatenate([theta1, [theta2, theta3]])
+        #: rho* = k_p (4.20).
+        self.rho_star = self.kp
+        self.sign_kp = float(np.sign(self.kp))
+        #: Gamma = gain * I_5.
+        self.gain = self.gain_fraction * (2.0 / self.kp_bound)
+        self.max_bias = float(self.env.max_bias)
+        self._history = History(bool(record_history))
+        self.diagnostics = {"saturation_events": 0}
+
+    @property
+    def history(self) -> dict[str, np.ndarray]:
+        """Per-step records ``{key: (steps, n, ...)}`` (see the module docstring)."""
+        return self._history.as_arrays()
+
+    def reset(self) -> None:
+        super().reset()
+        self._history.clear()
+
+    def initial_state(self, n: int) -> ControllerState:
+        scale = 1.0 - self.uncertainty
+        return {
+            "theta": np.tile(scale * self.theta_star, (n, 1)),
+            "rho": np.full(n, scale * self.rho_star),
+            "w_prev": np.zeros((n, 5)),  # w(-1) = 0
+            "beta_prev": np.zeros(n),  # applied beta(-1) = 0
+            "step": np.zeros(n),
+        }
+
+    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        n = observation.shape[0]
+        if state["step"][0] == 0.0 and not state["step"].any():
+            self._history.clear()  # every row starts an episode now
+        theta, rho = state["theta"], state["rho"]
+        error = observation[:, 2] - observation[:, 4]  # e(k) = psi - y_m
+        theta_next, rho_next, eps, xi = mrac_gradient_step(
+            theta, rho, state["w_prev"], state["beta_prev"], error, self.sign_kp, self.gain, self.rho_gain
+        )
+        w = np.empty((n, 5))
+        w[:, :4] = observation[:, :4]  # (v, r, psi, r_cmd(k))
+        w[:, 4] = 1.0
+        beta = rowdot(theta, w)  # (4.18) with theta(k)
+        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
+        saturated = applied != beta
+        if self._history.enabled:
+            self._history.record(
+                theta=theta,
+                rho=rho,
+                epsilon=eps,
+                xi=xi,
+                error=error,
+                beta=beta,
+                saturated=saturated,
+                step=state["step"],
+            )
+        count = np.count_nonzero(saturated)
+        if count:
+            self.diagnostics["saturation_events"] += count
+        state["theta"], state["rho"] = theta_next, rho_next
+        state["w_prev"], state["beta_prev"] = w, applied
+        state["step"] = state["step"] + 1.0
+        return (beta / self.max_bias)[:, None]
