@@ -243,12 +243,15 @@ _bauv(
 
 # --- Chapter 6: indirect adaptive servoregulator, d_f = 0.03944 m (non-minimum phase) --------
 # Command shaping of section 6.4: r = [1 - exp(-0.04 tau kT)] psi*, "tau incremented in steps
-# of 0.01 from 0 to 1": read as tau_k = min(1, 0.01 k), i.e. tau reaches 1 after 100 samples.
+# of 0.01 from 0 to 1": read as tau_k = 0.01 k per sample, NOT capped at 1 (ramp_cap=None;
+# "0 to 1" read as tau's range over the first 100 samples): r then reaches 98 % at 35 s, the "about
+# 35 s" the thesis reports for A1 and A2; with tau capped at 1 (k = 100) it takes 98 s and the
+# kink at k = 100 saturates the bias (docs/reproduction/adaptive.md, "Command shaping").
 _ch6 = ("indirect-adaptive",)
 _bauv(
     "ch6-A1",
     "Set point 10 deg with shaped command, 20 % uncertainty (NMP plant)",
-    SetPoint(target=10 * DEG, rate=0.04, ramp_step=0.01, ramp_cap=1.0),
+    SetPoint(target=10 * DEG, rate=0.04, ramp_step=0.01, ramp_cap=None),
     150.0,
     0.03944,
     _ch6,
@@ -260,7 +263,7 @@ _bauv(
 _bauv(
     "ch6-A2",
     "Set point 50 deg with shaped command, 20 % uncertainty (NMP plant)",
-    SetPoint(target=50 * DEG, rate=0.04, ramp_step=0.01, ramp_cap=1.0),
+    SetPoint(target=50 * DEG, rate=0.04, ramp_step=0.01, ramp_cap=None),
     150.0,
     0.03944,
     _ch6,
@@ -280,4 +283,102 @@ _bauv(
     "180 deg turn in under 140 s, peak bias about 30 deg, later bias under 0.25 deg",
     "Fig. 6.5",
     {"peak_control": ("about", 30 * DEG)},
+)
+
+
+# --- Chapter 3: SDRE dive-plane control of REMUS (section 3.4), DivePlane-v0 --------------
+# x(0) = 0; perturbation p = +-0.25 p* on the 14 hydrodynamic coefficients; the controllers are
+# designed on the nominal model. Case A1's unconstrained design has a closed-loop pole near
+# -29 1/s at the origin, so it runs at dt = 5 ms (the fin limit 90 deg leaves its > 50 deg peak
+# visible); the constrained cases use the env's default dt = 0.05 s.
+_SDRE_A1 = {"q1": 100.0, "r1": 1.0}
+_SDRE_A2 = {"q1": 100.0, "r1": 1.0, "r2": 5.0}
+
+
+def _ch3(name: str, title: str, env_kwargs: dict[str, Any], unconstrained: bool, claim: str, figure: str) -> None:
+    register_scenario(
+        Scenario(
+            name=name,
+            env_id="DivePlane-v0",
+            title=title,
+            env_kwargs={"duration": 60.0, **env_kwargs},
+            controllers=("sdre",) if unconstrained else ("sdre-constrained",),
+            design=_SDRE_A1 if unconstrained else _SDRE_A2,
+            claim=claim,
+            figure=figure,
+        )
+    )
+
+
+_ch3(
+    "ch3-A1",
+    "Nominal, unconstrained fin: U = 2 m/s, z_r = 0.65 m",
+    {"speed": 2.0, "depth": 0.65, "max_fin_angle": 90 * DEG, "dt": 0.005},
+    True,
+    "desired depth attained, but the fin angle exceeds 50 deg",
+    "Fig. 3.2",
+)
+_ch3(
+    "ch3-A2",
+    "Nominal, fin limited to 20 deg: U = 2 m/s, z_r = 1.5 m",
+    {"speed": 2.0, "depth": 1.5, "max_fin_angle": 20 * DEG},
+    False,
+    "depth converges in about 15 s; fin saturates briefly; w and theta settle at non-zero values (W != B)",
+    "Fig. 3.3",
+)
+_ch3(
+    "ch3-A3",
+    "+25 % hydrodynamic coefficients (p = 0.25 p*), fin 20 deg: U = 2 m/s, z_r = 1.5 m",
+    {"speed": 2.0, "depth": 1.5, "max_fin_angle": 20 * DEG, "plant_perturbation": 0.25},
+    False,
+    "depth regulated and the state converges in about 15 s; fin saturates in the transient",
+    "Fig. 3.4",
+)
+_ch3(
+    "ch3-A3-minus",
+    "-25 % hydrodynamic coefficients (p = -0.25 p*), fin 20 deg: U = 2 m/s, z_r = 1.5 m",
+    {"speed": 2.0, "depth": 1.5, "max_fin_angle": 20 * DEG, "plant_perturbation": -0.25},
+    False,
+    "output regulation accomplished in about 25 s",
+    "Fig. 3.5",
+)
+_ch3(
+    "ch3-A4",
+    "-25 % coefficients, fin 20 deg: U = 1.54 m/s, z_r = 1 m (the case shown)",
+    {"speed": 1.54, "depth": 1.0, "max_fin_angle": 20 * DEG, "plant_perturbation": -0.25},
+    False,
+    "depth control accomplished, state converges, fin saturates only briefly; slower than at U = 2 m/s",
+    "Fig. 3.6",
+)
+_ch3(
+    "ch3-A4-nominal",
+    "Nominal coefficients, fin 20 deg: U = 1.54 m/s, z_r = 1 m",
+    {"speed": 1.54, "depth": 1.0, "max_fin_angle": 20 * DEG},
+    False,
+    "depth control accomplished and the state converges (figure not shown in the thesis)",
+    "",
+)
+_ch3(
+    "ch3-A4-plus",
+    "+25 % coefficients, fin 20 deg: U = 1.54 m/s, z_r = 1 m",
+    {"speed": 1.54, "depth": 1.0, "max_fin_angle": 20 * DEG, "plant_perturbation": 0.25},
+    False,
+    "depth control accomplished and the state converges (figure not shown in the thesis)",
+    "",
+)
+_ch3(
+    "ch3-A5",
+    "W = B_o, -25 % coefficients, fin 20 deg: U = 2 m/s, z_r = 1.5 m",
+    {"speed": 2.0, "depth": 1.5, "max_fin_angle": 20 * DEG, "plant_perturbation": -0.25, "neutrally_buoyant": True},
+    False,
+    "desired depth attained, slightly better than Fig. 3.5; the state converges to the origin (w, theta -> 0)",
+    "Fig. 3.7",
+)
+_ch3(
+    "ch3-random",
+    "Training distribution (not a thesis case): random depth, speed and +-25 % coefficients",
+    {"speed": (1.0, 2.5), "depth": "random", "depth_range": 3.0, "plant_uncertainty": 0.25},
+    False,
+    "",
+    "",
 )

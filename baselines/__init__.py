@@ -13,6 +13,10 @@ import gymnasium as gym
 
 from baselines.base import Policy
 from baselines.heading_pd import HeadingPD
+from baselines.indirect_adaptive import IndirectAdaptive
+from baselines.mrac_output import MRACOutput
+from baselines.mrac_state import MRACState
+from baselines.sdre import SDRE, ConstrainedSDRE
 
 __all__ = ["Policy", "make", "names", "register"]
 
@@ -44,4 +48,5 @@ def make(name: str, env: gym.Env, **design: Any) -> Policy:
     return cls(env, **design)
 
 
-register(HeadingPD)
+for _policy_class in (HeadingPD, SDRE, ConstrainedSDRE, MRACState, MRACOutput, IndirectAdaptive):
+    register(_policy_class)

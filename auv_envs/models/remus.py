@@ -1,0 +1,636 @@
+"""Dive-plane (heave-pitch) model of the REMUS AUV driven by the stern fin angle delta_s.
+
+Pure numpy model code (no gymnasium). Thesis references: chapter 3, equations (3.1)-(3.7),
+parameters of Appendix I (taken from Prestero's 2001 REMUS model, ref. [55]).
+
+Conventions (Prestero's; SI units, radians):
+
+* state ``x = (w, q, z, theta)``: heave velocity [m/s], pitch rate [rad/s], depth [m] (z
+  positive *down*), pitch angle [rad] (positive nose *up*);
+* constant forward speed ``U`` [m/s]; ``zdot = w cos(theta) - U sin(theta)``, ``thetadot = q``;
+* control ``delta``: stern-plane angle delta_s [rad]. With the Appendix I coefficients a
+  positive delta gives a negative (nose-down) pitch moment ``M_uudelta U^2 delta`` and hence a
+  dive (checked in tests/test_remus_model.py).
+
+The rigid-body terms of (3.1) are kept where the thesis puts them (left-hand side); moving
+them to the right gives, with the mass matrix ``M`` of (3.5),
+
+    M (wdot, qdot) = F (w, q, w|w|, q|q|, q^2, w q, cos theta, sin theta, delta)
+
+with the 2x9 force matrix ``F`` of :func:`force_matrix`. Everything the integrator needs is the
+premultiplied 2x9 matrix ``C = M^-1 F`` plus ``U`` (:func:`dynamics_coefficients`); rows of a
+batch may have their own ``C`` and ``U`` (per-row perturbed plants and speeds).
+
+Parameter sets (:data:`PARAMETER_SETS`): ``"thesis"`` is Appendix I exactly as printed (the
+default); ``"prestero2001"`` differs only in ``Z_uudelta = -9.64 kg/(m rad)`` (Prestero's table;
+the thesis prints -6.15, which is Prestero's ``M_uudelta``: probably a copy error).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "HYDRODYNAMIC_COEFFICIENTS",
+    "PARAMETER_SETS",
+    "FEATURES",
+    "N_COEFFICIENTS",
+    "RemusParameters",
+    "RemusDivePlaneModel",
+    "SDCForm",
+    "remus_parameters",
+    "perturb_parameters",
+    "draw_coefficient_factors",
+    "mass_matrix",
+    "force_matrix",
+    "dynamics_coefficients",
+    "vector_field",
+    "sdc_form",
+    "cos_minus_one_over",
+    "sin_over",
+    "rk4_step",
+    "step_interval",
+    "integrate",
+    "trim",
+]
+
+#: The 14 hydrodynamic coefficients of Appendix I (the entries of p_a in (3.6)).
+HYDRODYNAMIC_COEFFICIENTS = (
+    "M_qdot",
+    "M_wdot",
+    "M_ww",
+    "M_qq",
+    "M_uudelta",
+    "M_uq",
+    "M_uw",
+    "Z_wdot",
+    "Z_qdot",
+    "Z_ww",
+    "Z_qq",
+    "Z_uw",
+    "Z_uq",
+    "Z_uudelta",
+)
+#: The nonlinear terms ("features") whose coefficients form the columns of ``F`` and ``C``.
+FEATURES = ("w", "q", "w|w|", "q|q|", "q^2", "wq", "cos", "sin", "delta")
+#: Length of the flat coefficient vector of :func:`dynamics_coefficients`: C (2x9) row-major, then U.
+N_COEFFICIENTS = 19
+
+_PARAMETER_SET_CHANGES: dict[str, dict[str, float]] = {
+    "thesis": {},
+    "prestero2001": {"Z_uudelta": -9.64},
+}
+PARAMETER_SETS = tuple(_PARAMETER_SET_CHANGES)
+
+
+@dataclass(frozen=True)
+class RemusParameters:
+    """Physical and hydrodynamic parameters of the REMUS dive plane (thesis Appendix I).
+
+    ============  ============================================  ==============  ==========
+    field         meaning                                       unit            default
+    ============  ============================================  ==============  ==========
+    U             forward speed (held constant)                 m/s             2.0
+    m             mass                                          kg              30.48
+    Iyy           pitch moment of inertia                       kg m^2          3.45
+    W             weight                                        N               299
+    B             buoyancy B_o                                  N               306
+    X_G, Z_G      centre of gravity w.r.t. centre of buoyancy   m               0, 0.0196
+    X_B, Z_B      centre of buoyancy (body origin)              m               0, 0
+    M_qdot        added inertia                                 kg m^2/rad      -4.88
+    M_wdot        added mass (pitch from heave accel.)          kg m            -1.93
+    M_ww          M_w|w| cross-flow                             kg              3.18
+    M_qq          M_q|q| rotational drag                        kg m^2/rad^2    -188
+    M_uudelta     fin lift moment                               kg/rad          -6.15
+    M_uq          pitch damping (combined)                      kg m/rad        -2.0
+    M_uw          Munk + body/fin lift moment                   kg              24.0
+    Z_wdot        added mass                                    kg              -35.5
+    Z_qdot        added mass (heave from pitch accel.)          kg m/rad        -1.93
+    Z_ww          Z_w|w| cross-flow drag                        kg/m            -131
+    Z_qq          Z_q|q|                                        kg m/rad^2      -0.632
+    Z_uw          body/fin lift                                 kg/m            -28.6
+    Z_uq          added mass cross term + fin lift              kg/rad          -5.22
+    Z_uudelta     fin lift force                                kg/(m rad)      -6.15
+    ============  ============================================  ==============  ==========
+
+    The thesis writes ``Z_UU``/``M_UU`` for ``Z_uudelta``/``M_uudelta`` and ``Z_ww`` for
+    ``Z_w|w|``. Instances are immutable; use :meth:`replace`, :func:`remus_parameters` or
+    :func:`perturb_parameters` for variants.
+    """
+
+    U: float = 2.0
+    m: float = 30.48
+    Iyy: float = 3.45
+    W: float = 299.0
+    B: float = 306.0
+    X_G: float = 0.0
+    Z_G: float = 0.0196
+    X_B: float = 0.0
+    Z_B: float = 0.0
+    M_qdot: float = -4.88
+    M_wdot: float = -1.93
+    M_ww: float = 3.18
+    M_qq: float = -188.0
+    M_uudelta: float = -6.15
+    M_uq: float = -2.0
+    M_uw: float = 24.0
+    Z_wdot: float = -35.5
+    Z_qdot: float = -1.93
+    Z_ww: float = -131.0
+    Z_qq: float = -0.632
+    Z_uw: float = -28.6
+    Z_uq: float = -5.22
+    Z_uudelta: float = -6.15
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(f"RemusParameters.{f.name} must be a finite number, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+        if self.U <= 0:
+            raise ValueError(f"U (forward speed) must be > 0 m/s, got {self.U}")
+        if self.m <= 0 or self.Iyy <= 0:
+            raise ValueError(f"m and Iyy must be > 0, got m={self.m}, Iyy={self.Iyy}")
+        if self.W < 0 or self.B < 0:
+            raise ValueError(f"W and B must be >= 0 N, got W={self.W}, B={self.B}")
+        det = np.linalg.det(mass_matrix(self))
+        if not det > 0:
+            raise ValueError(f"the mass matrix M of (3.5) must be positive definite, det(M) = {det}")
+
+    def replace(self, **changes: object) -> RemusParameters:
+        """Return a copy with the given fields changed (validated again)."""
+        valid = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise TypeError(f"unknown RemusParameters field(s) {unknown}; valid: {sorted(valid)}")
+        return replace(self, **changes)
+
+    def neutrally_buoyant(self) -> RemusParameters:
+        """The W = B_o variant of Case A5: buoyancy set equal to the weight (B_o = W = 299 N).
+
+        W = m g (30.48 kg * 9.81 m/s^2 = 299 N) is kept so the mass stays consistent.
+        """
+        return self.replace(B=self.W)
+
+
+def remus_parameters(parameter_set: str = "thesis", **changes: float) -> RemusParameters:
+    """The named parameter set (``"thesis"`` or ``"prestero2001"``), with optional field changes."""
+    if parameter_set not in _PARAMETER_SET_CHANGES:
+        raise ValueError(f"unknown parameter_set {parameter_set!r}; valid: {list(PARAMETER_SETS)}")
+    return RemusParameters().replace(**{**_PARAMETER_SET_CHANGES[parameter_set], **changes})
+
+
+def perturb_parameters(
+    params: RemusParameters,
+    factors: dict[str, float] | None = None,
+    *,
+    perturbation: float | None = None,
+    uncertainty: float | None = None,
+    rng: np.random.Generator | None = None,
+) -> RemusParameters:
+    """True-plant parameters ``p_a = p* + p`` of (3.6) over the 14 hydrodynamic coefficients.
+
+    Give exactly one of:
+
+    * ``perturbation=f``: ``p = f p*`` for every coefficient (the thesis's +-25 %: f = +-0.25);
+    * ``factors``: ``{name: p_a/p*}`` per coefficient (names of :data:`HYDRODYNAMIC_COEFFICIENTS`;
+      missing names keep factor 1);
+    * ``uncertainty=u`` with ``rng``: factors drawn independently, uniform in ``[1 - u, 1 + u]``.
+    """
+    if sum(v is not None for v in (factors, perturbation, uncertainty)) != 1:
+        raise ValueError("give exactly one of factors=..., perturbation=... or uncertainty=...")
+    if perturbation is not None:
+        if not (math.isfinite(perturbation) and -1.0 < perturbation < 1.0):
+            raise ValueError(f"perturbation must be a fraction in (-1, 1), got {perturbation!r}")
+        factors = dict.fromkeys(HYDRODYNAMIC_COEFFICIENTS, 1.0 + float(perturbation))
+    elif uncertainty is not None:
+        if rng is None:
+            raise ValueError("uncertainty=... needs rng (a numpy Generator)")
+        factors = draw_coefficient_factors(uncertainty, rng)
+    assert factors is not None
+    unknown = sorted(set(factors) - set(HYDRODYNAMIC_COEFFICIENTS))
+    if unknown:
+        raise ValueError(f"unknown coefficient(s) {unknown}; valid: {list(HYDRODYNAMIC_COEFFICIENTS)}")
+    changes = {}
+    for name, value in factors.items():
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"factor of {name} must be finite, got {value}")
+        changes[name] = value * getattr(params, name)
+    return params.replace(**changes)
+
+
+def draw_coefficient_factors(uncertainty: float, rng: np.random.Generator) -> dict[str, float]:
+    """Factors ``p_a/p*`` uniform in ``[1 - u, 1 + u]`` for the 14 hydrodynamic coefficients."""
+    if not (0.0 <= uncertainty < 1.0):
+        raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
+    draws = rng.uniform(1.0 - uncertainty, 1.0 + uncertainty, size=len(HYDRODYNAMIC_COEFFICIENTS))
+    return dict(zip(HYDRODYNAMIC_COEFFICIENTS, (float(v) for v in draws), strict=True))
+
+
+# ----------------------------------------------------------------------------- matrices
+def mass_matrix(params: RemusParameters) -> np.ndarray:
+    """Mass matrix ``M`` of (3.5) (rigid body plus added mass), 2x2."""
+    p = params
+    return np.array(
+        [
+            [p.m - p.Z_wdot, -p.m * p.X_G - p.Z_qdot],
+            [-p.m * p.X_G - p.M_wdot, p.Iyy - p.M_qdot],
+        ]
+    )
+
+
+def force_matrix(params: RemusParameters, U: float | None = None) -> np.ndarray:
+    """2x9 matrix ``F`` with ``M (wdot, qdot) = F phi`` over the terms :data:`FEATURES` (3.1).
+
+    Heave: ``m U q + m Z_G q^2`` moved from the left of (3.1); pitch: ``-m X_G U q - m Z_G w q``.
+    """
+    p = params
+    U = p.U if U is None else float(U)
+    m = p.m
+    # Columns: w, q, w|w|, q|q|, q^2, wq, cos theta, sin theta, delta (FEATURES).
+    return np.array(
+        [
+            [p.Z_uw * U, p.Z_uq * U + m * U, p.Z_ww, p.Z_qq, m * p.Z_G, 0.0, p.W - p.B, 0.0, p.Z_uudelta * U * U],
+            [
+                p.M_uw * U,
+                p.M_uq * U - m * p.X_G * U,
+                p.M_ww,
+                p.M_qq,
+                0.0,
+                -m * p.Z_G,
+                p.X_B * p.B - p.X_G * p.W,
+                -(p.Z_G * p.W - p.Z_B * p.B),
+                p.M_uudelta * U * U,
+            ],
+        ]
+    )
+
+
+def dynamics_coefficients(params: RemusParameters | Sequence[RemusParameters], U: Any = None) -> np.ndarray:
+    """Flat coefficient vector(s) ``(C row-major (18), U)`` used by the vector field and integrator.
+
+    ``params`` is one parameter set (result shape ``(19,)``, or ``(n, 19)`` if ``U`` is an array
+    of n speeds) or a sequence of n sets (result ``(n, 19)``, one row per plant). ``U`` overrides
+    ``params.U`` (scalar or per-row array).
+    """
+    if isinstance(params, RemusParameters):
+        if U is None or np.ndim(U) == 0:
+            Uv = params.U if U is None else float(U)
+            _check_speed(Uv)
+            C = np.linalg.solve(mass_matrix(params), force_matrix(params, Uv))
+            return np.concatenate([C.ravel(), [Uv]])
+        U = np.asarray(U, dtype=float).reshape(-1)
+        _check_speed(U)
+        Minv = np.linalg.inv(mass_matrix(params))
+        F1 = force_matrix(params, 1.0)
+        F0 = force_matrix(params, 0.0)
+        # F is affine in U in the (w, q) columns and quadratic in the delta column.
+        lin = np.zeros((2, 9))
+        lin[:, :2] = F1[:, :2]
+        quad = np.zeros((2, 9))
+        quad[:, 8] = F1[:, 8]
+        F0[:, 8] = 0.0
+        F = F0[None] + U[:, None, None] * lin[None] + (U * U)[:, None, None] * quad[None]
+        C = np.einsum("ij,njk->nik", Minv, F)
+        return np.concatenate([C.reshape(len(U), 18), U[:, None]], axis=1)
+    rows = list(params)
+    if not rows or not all(isinstance(p, RemusParameters) for p in rows):
+        raise TypeError("params must be a RemusParameters or a non-empty sequence of them")
+    if U is None:
+        return np.stack([dynamics_coefficients(p) for p in rows])
+    U = np.broadcast_to(np.asarray(U, dtype=float), (len(rows),))
+    return np.stack([dynamics_coefficients(p, u) for p, u in zip(rows, U, strict=True)])
+
+
+def _check_speed(U: Any) -> None:
+    if not np.all(np.isfinite(U)) or not np.all(np.asarray(U) > 0):
+        raise ValueError(f"forward speed U must be finite and > 0 m/s, got {U!r}")
+
+
+# ----------------------------------------------------------------------------- vector field
+def _rates(w, q, theta, delta, c, cos, sin):  # floats or (n,) arrays alike
+    """``(wdot, qdot, zdot, thetadot)`` of (3.1) from the coefficient vector ``c`` (19 entries).
+
+    Written with operators only (plus the given cos/sin) so it runs on Python floats (the fast
+    single-env path, with math.cos) and on numpy arrays of rows (batches, with np.cos).
+    """
+    ct = cos(theta)
+    st = sin(theta)
+    aw = w * abs(w)
+    aq = q * abs(q)
+    wdot = c[0] * w + c[1] * q + c[2] * aw + c[3] * aq + c[4] * q * q + c[5] * w * q + c[6] * ct + c[7] * st
+    qdot = c[9] * w + c[10] * q + c[11] * aw + c[12] * aq + c[13] * q * q + c[14] * w * q + c[15] * ct + c[16] * st
+    wdot = wdot + c[8] * delta
+    qdot = qdot + c[17] * delta
+    return wdot, qdot, w * ct - c[18] * st, q
+
+
+def _columns(coefficients: np.ndarray, n: int | None) -> list:
+    coefficients = np.asarray(coefficients, dtype=float)
+    if coefficients.shape[-1] != N_COEFFICIENTS or coefficients.ndim not in (1, 2):
+        raise ValueError(
+            f"coefficients must have shape ({N_COEFFICIENTS},) or (n, {N_COEFFICIENTS}) "
+            f"(see dynamics_coefficients), got {coefficients.shape}"
+        )
+    if coefficients.ndim == 2:
+        if n is None or coefficients.shape[0] != n:
+            raise ValueError(f"per-row coefficients have {coefficients.shape[0]} rows for a state batch of {n}")
+        return [coefficients[:, i] for i in range(N_COEFFICIENTS)]
+    return [float(v) for v in coefficients]
+
+
+def _state_batch(x: Any) -> tuple[np.ndarray, bool]:
+    x = np.asarray(x, dtype=float)
+    if x.shape == (4,):
+        return x, False
+    if x.ndim == 2 and x.shape[1] == 4:
+        return x, True
+    raise ValueError(f"state must have shape (4,) or (n, 4) = (w, q, z, theta), got {x.shape}")
+
+
+def vector_field(x: Any, delta: Any, coefficients: np.ndarray) -> np.ndarray:
+    """``xdot = f(x, delta)`` of (3.1) for a state ``(4,)`` or a batch ``(n, 4)``.
+
+    ``delta`` [rad] is a scalar or an ``(n,)`` array; ``coefficients`` a vector ``(19,)`` shared by
+    all rows or ``(n, 19)`` per row (:func:`dynamics_coefficients`).
+    """
+    x, batched = _state_batch(x)
+    c = _columns(coefficients, x.shape[0] if batched else None)
+    if batched:
+        out = _rates(x[:, 0], x[:, 1], x[:, 3], np.asarray(delta, dtype=float), c, np.cos, np.sin)
+        return np.stack(np.broadcast_arrays(*out), axis=1)
+    return np.array(_rates(float(x[0]), float(x[1]), float(x[3]), float(delta), c, math.cos, math.sin))
+
+
+# ----------------------------------------------------------------------------- SDC form
+def cos_minus_one_over(theta: Any) -> Any:
+    """``(cos theta - 1)/theta`` of (3.2), exact at 0 (limit 0) and without cancellation.
+
+    Uses ``cos t - 1 = -2 sin^2(t/2)``: ``-sin(t/2) * sinc(t / 2 pi)`` with numpy's sinc.
+    """
+    theta = np.asarray(theta, dtype=float)
+    return -np.sin(0.5 * theta) * np.sinc(theta / (2.0 * np.pi))
+
+
+def sin_over(theta: Any) -> Any:
+    """``sin theta / theta`` of (3.2), exact at 0 (limit 1): numpy's ``sinc(theta / pi)``."""
+    return np.sinc(np.asarray(theta, dtype=float) / np.pi)
+
+
+@dataclass(frozen=True)
+class SDCForm:
+    """State-dependent coefficient form (3.7): ``xdot = A(x) x + B delta + d``.
+
+    Shapes ``A (..., 4, 4)``, ``B (..., 4)``, ``d (..., 4)`` (a leading batch axis for batches).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    d: np.ndarray
+
+
+def sdc_form(x: Any, coefficients: np.ndarray) -> SDCForm:
+    """The SDC factorization (3.3)-(3.7) at state(s) ``x`` ((4,) or (n, 4)).
+
+    Entries (with ``C = M^-1 F``, columns named by :data:`FEATURES`):
+
+    * ``A1 = M^-1 [[Z_uw U + Z_ww |w|, Z_uq U + Z_qq |q| + m Z_G q + m U],
+      [M_uw U + M_ww |w|, M_uq U + M_qq |q| - m (X_G U + Z_G w)]]``. The thesis prints
+      ``Z_Uq`` (without U) in entry (1,2) of (3.3); (3.1) has ``Z_Uq U q``, so ``Z_uq U`` is used.
+    * ``A2 = M^-1 [[0, (W - B)(cos t - 1)/t], [0, (X_B B - X_G W)(cos t - 1)/t - (Z_G W - Z_B B) sin t / t]]``;
+    * ``A3 = diag(cos t, 1)``, ``A4 = [[0, -U sin t / t], [0, 0]]`` (3.4);
+    * ``B = (M^-1 (Z_uudelta, M_uudelta) U^2, 0, 0)``, ``d = (M^-1 (W - B, X_B B - X_G W), 0, 0)`` (3.5).
+
+    The products ``m Z_G w q`` are factored as ``[m Z_G w] q`` (the thesis's choice, column q).
+    """
+    x, batched = _state_batch(x)
+    coefficients = np.asarray(coefficients, dtype=float)
+    if coefficients.shape[-1] != N_COEFFICIENTS or coefficients.ndim > 2 or (coefficients.ndim == 2 and not batched):
+        raise ValueError(
+            f"coefficients must have shape ({N_COEFFICIENTS},) or (n, {N_COEFFICIENTS}), got {coefficients.shape}"
+        )
+    if coefficients.ndim == 2 and coefficients.shape[0] != x.shape[0]:
+        raise ValueError(f"per-row coefficients have {coefficients.shape[0]} rows for a state batch of {x.shape[0]}")
+    if not batched:  # one state: scalar arithmetic (the per-decision path of the SDRE policies)
+        return _sdc_single(float(x[0]), float(x[1]), float(x[3]), coefficients.tolist())
+    C = coefficients[..., :18].reshape(coefficients.shape[:-1] + (2, 9))
+    U = coefficients[..., 18]
+    w, q, theta = x[..., 0:1], x[..., 1:2], x[..., 3:4]  # keep a trailing axis to broadcast over rows of C
+    lead = x.shape[:-1]
+    A = np.zeros(lead + (4, 4))
+    cm, so = _theta_ratios(theta)
+    # Columns w, q, theta of A1 and A2 for both rows (heave, pitch) at once.
+    A[..., :2, 0] = C[..., 0] + C[..., 2] * np.abs(w)
+    A[..., :2, 1] = C[..., 1] + C[..., 3] * np.abs(q) + C[..., 4] * q + C[..., 5] * w
+    A[..., :2, 3] = C[..., 6] * cm + C[..., 7] * so
+    A[..., 2, 0] = np.cos(theta[..., 0])
+    A[..., 2, 3] = -U * so[..., 0]
+    A[..., 3, 1] = 1.0
+    B = np.zeros(lead + (4,))
+    B[..., :2] = C[..., 8]
+    d = np.zeros(lead + (4,))
+    d[..., :2] = C[..., 6]
+    return SDCForm(A, B, d)
+
+
+def _sdc_single(w: float, q: float, theta: float, c: list[float]) -> SDCForm:
+    """:func:`sdc_form` for one state on Python floats (same entries as the batched code)."""
+    if theta == 0.0:
+        cm, so = 0.0, 1.0
+    else:
+        half = math.sin(0.5 * theta)
+        cm, so = -2.0 * half * half / theta, math.sin(theta) / theta
+    aw, aq = abs(w), abs(q)
+    A = np.array(
+        [
+            [c[0] + c[2] * aw, c[1] + c[3] * aq + c[4] * q + c[5] * w, 0.0, c[6] * cm + c[7] * so],
+            [c[9] + c[11] * aw, c[10] + c[12] * aq + c[13] * q + c[14] * w, 0.0, c[15] * cm + c[16] * so],
+            [math.cos(theta), 0.0, 0.0, -c[18] * so],
+            [0.0, 1.0, 0.0, 0.0],
+        ]
+    )
+    return SDCForm(A, np.array([c[8], c[17], 0.0, 0.0]), np.array([c[6], c[15], 0.0, 0.0]))
+
+
+def _theta_ratios(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(cos t - 1)/t`` and ``sin t / t`` with their limits 0 and 1 at t = 0 (same as the public helpers).
+
+    ``cos t - 1 = -2 sin^2(t/2)`` avoids the cancellation; for t != 0 both quotients are then
+    accurate to rounding (no small differences), so only t = 0 itself needs the limit.
+    """
+    zero = theta == 0.0
+    safe = np.where(zero, 1.0, theta)
+    half = np.sin(0.5 * theta)
+    cm = np.where(zero, 0.0, -2.0 * half * half / safe)
+    so = np.where(zero, 1.0, np.sin(theta) / safe)
+    return cm, so
+
+
+# ----------------------------------------------------------------------------- integration
+def rk4_step(x: Any, delta: Any, h: float, coefficients: np.ndarray, substeps: int = 1) -> np.ndarray:
+    """Advance ``x`` ((4,) or (n, 4)) by ``substeps`` classical RK4 steps of ``h / substeps``.
+
+    ``delta`` is held constant (zero-order hold over the control interval ``h``).
+    """
+    x, batched = _state_batch(x)
+    _check_interval(h, substeps)
+    if not batched:
+        c = _columns(coefficients, None)
+        return np.array(step_interval(tuple(float(v) for v in x), float(delta), h, substeps, c))
+    c = _columns(coefficients, x.shape[0])
+    delta = np.broadcast_to(np.asarray(delta, dtype=float), (x.shape[0],))
+    w, q, z, th = x[:, 0].copy(), x[:, 1].copy(), x[:, 2].copy(), x[:, 3].copy()
+    out = _rk4_loop(w, q, z, th, delta, h / substeps, substeps, c, np.cos, np.sin)
+    return np.stack(out, axis=1)
+
+
+def _check_interval(h: float, substeps: int) -> None:
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"step h must be finite and > 0 s, got {h!r}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+
+
+def _rk4_loop(w, q, z, th, delta, hs, substeps, c, cos, sin):
+    half = 0.5 * hs
+    sixth = hs / 6.0
+    for _ in range(int(substeps)):
+        a1, b1, c1, d1 = _rates(w, q, th, delta, c, cos, sin)
+        a2, b2, c2, d2 = _rates(w + half * a1, q + half * b1, th + half * d1, delta, c, cos, sin)
+        a3, b3, c3, d3 = _rates(w + half * a2, q + half * b2, th + half * d2, delta, c, cos, sin)
+        a4, b4, c4, d4 = _rates(w + hs * a3, q + hs * b3, th + hs * d3, delta, c, cos, sin)
+        w = w + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+        q = q + sixth * (b1 + 2.0 * (b2 + b3) + b4)
+        z = z + sixth * (c1 + 2.0 * (c2 + c3) + c4)
+        th = th + sixth * (d1 + 2.0 * (d2 + d3) + d4)
+    return w, q, z, th
+
+
+def step_interval(
+    x: tuple[float, float, float, float], delta: float, h: float, substeps: int, c: Sequence[float]
+) -> tuple[float, float, float, float]:
+    """Fast scalar path: one control interval ``h`` of RK4 substeps on Python floats.
+
+    ``c`` is the coefficient vector as a sequence of 19 floats. No argument checks (the
+    environment validates once); use :func:`rk4_step` for checked calls and batches.
+    """
+    w, q, z, th = x
+    return _rk4_loop(w, q, z, th, delta, h / substeps, substeps, c, math.cos, math.sin)
+
+
+def integrate(
+    x0: Any,
+    fin_angle: Callable[[float], float],
+    duration: float,
+    h: float,
+    coefficients: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """RK4 with fixed step ``h`` and a time-varying fin angle ``fin_angle(t)`` [rad].
+
+    The fin angle is evaluated at the RK4 stage times, so a smooth input is integrated to
+    fourth order (the environment instead holds it constant over each control interval).
+    Returns ``(t (k+1,), x (k+1, 4))`` with ``k = round(duration / h)``.
+    """
+    x, batched = _state_batch(x0)
+    if batched:
+        raise ValueError("integrate() takes one state (4,); use rk4_step for batches")
+    _check_interval(h, 1)
+    c = _columns(coefficients, None)
+    n = int(round(duration / h))
+    out = np.empty((n + 1, 4))
+    out[0] = x
+    w, q, z, th = (float(v) for v in x)
+    half = 0.5 * h
+    for k in range(n):
+        t = k * h
+        u0, um, u1 = fin_angle(t), fin_angle(t + half), fin_angle(t + h)
+        a1, b1, c1, d1 = _rates(w, q, th, u0, c, math.cos, math.sin)
+        a2, b2, c2, d2 = _rates(w + half * a1, q + half * b1, th + half * d1, um, c, math.cos, math.sin)
+        a3, b3, c3, d3 = _rates(w + half * a2, q + half * b2, th + half * d2, um, c, math.cos, math.sin)
+        a4, b4, c4, d4 = _rates(w + h * a3, q + h * b3, th + h * d3, u1, c, math.cos, math.sin)
+        w += h / 6.0 * (a1 + 2.0 * (a2 + a3) + a4)
+        q += h / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
+        z += h / 6.0 * (c1 + 2.0 * (c2 + c3) + c4)
+        th += h / 6.0 * (d1 + 2.0 * (d2 + d3) + d4)
+        out[k + 1] = (w, q, z, th)
+    return np.arange(n + 1) * h, out
+
+
+def trim(coefficients: np.ndarray) -> tuple[float, float, float]:
+    """Equilibrium ``(w, theta, delta)`` at constant depth (``q = 0``, ``zdot = 0``) of (3.1).
+
+    With ``q = 0`` and ``w = U tan theta``, the heave and pitch equations ``C phi = 0`` are two
+    equations in ``(theta, delta)``; eliminating ``delta`` leaves a scalar equation in theta
+    solved by Newton's method from 0. For W = B_o (and X_G = X_B) the trim is the origin.
+    """
+    c = _columns(coefficients, None)
+    U = c[18]
+
+    def residual(th: float) -> float:
+        w = U * math.tan(th)
+        r0 = c[0] * w + c[2] * w * abs(w) + c[6] * math.cos(th) + c[7] * math.sin(th)
+        r1 = c[9] * w + c[11] * w * abs(w) + c[15] * math.cos(th) + c[16] * math.sin(th)
+        return r0 * c[17] - r1 * c[8]  # delta eliminated: r0 + c8 d = 0 and r1 + c17 d = 0
+
+    th = 0.0
+    for _ in range(50):
+        f = residual(th)
+        dfd = (residual(th + 1e-7) - residual(th - 1e-7)) / 2e-7
+        step = f / dfd
+        th -= step
+        if abs(step) < 1e-14:
+            break
+    w = U * math.tan(th)
+    delta = -(c[0] * w + c[2] * w * abs(w) + c[6] * math.cos(th) + c[7] * math.sin(th)) / c[8]
+    return w, th, delta
+
+
+# ----------------------------------------------------------------------------- model object
+class RemusDivePlaneModel:
+    """A REMUS dive-plane plant: parameters with cached coefficients and the SDC form.
+
+    This is what ``env.unwrapped.nominal_model`` returns. ``coefficients`` (19,) feed
+    :func:`vector_field` / :func:`rk4_step`; :meth:`sdc` gives ``A(x), B, d`` of (3.7);
+    :meth:`coefficients_at` gives the coefficients at other forward speeds.
+    """
+
+    def __init__(self, params: RemusParameters | None = None) -> None:
+        self.params = params if params is not None else RemusParameters()
+        if not isinstance(self.params, RemusParameters):
+            raise TypeError(f"params must be RemusParameters, got {type(self.params).__name__}")
+        self.coefficients = dynamics_coefficients(self.params)
+        self.coefficients.setflags(write=False)
+        self._coefficient_tuple = tuple(float(v) for v in self.coefficients)
+
+    @property
+    def U(self) -> float:
+        return self.params.U
+
+    def coefficients_at(self, U: Any) -> np.ndarray:
+        """Coefficients at forward speed(s) ``U`` (scalar -> (19,), array (n,) -> (n, 19))."""
+        return dynamics_coefficients(self.params, U)
+
+    def vector_field(self, x: Any, delta: Any) -> np.ndarray:
+        return vector_field(x, delta, self.coefficients)
+
+    def sdc(self, x: Any) -> SDCForm:
+        """SDC factorization (3.3)-(3.7) at ``x`` ((4,) or (n, 4))."""
+        return sdc_form(x, self.coefficients)
+
+    def step(self, x: Any, delta: Any, h: float, substeps: int = 1) -> np.ndarray:
+        return rk4_step(x, delta, h, self.coefficients, substeps)
+
+    def trim(self) -> tuple[float, float, float]:
+        """Constant-depth equilibrium ``(w, theta, delta)`` (see :func:`trim`)."""
+        return trim(self.coefficients)
+
+    def __repr__(self) -> str:
+        p = self.params
+        return f"RemusDivePlaneModel(U={p.U} m/s, W={p.W} N, B={p.B} N, Z_uudelta={p.Z_uudelta})"

@@ -1,0 +1,470 @@
+"""``sdre`` and ``sdre-constrained``: the SDRE depth controllers of thesis chapter 3.
+
+Both read the observation ``(w, q, z, theta, z_ref, U)`` of ``DivePlane-v0`` and the env's
+*nominal* model (its SDC factorization (3.3)-(3.7) at the observed speed U), and solve a
+continuous-time algebraic Riccati equation (CARE) at every decision.
+
+``sdre`` (unconstrained fin, (3.12)-(3.18)): augmented state ``x_a1 = (w, q, z, theta, x_s1)``
+with the error integral ``x_s1' = z - z_r`` (3.12), pair ``A_a1(x) = [[A(x), 0], [C, 0]]``,
+``B_a1 = (B, 0)`` (3.13), weights ``Q1 = 100 I_5``, ``R1 = 1`` (Case A1) and
+
+    delta_s = -R1^-1 B_a1^T P1(x_a1) x_a1,   P1 from the CARE (3.16).
+
+As in the thesis, x_a1 holds the depth z itself (not the error); the integral makes z -> z_r.
+
+``sdre-constrained`` (fin limited to +-delta_sm, (3.27)-(3.35)): slack state x_s2 with
+``x_s2' = u_n`` (3.28), ``delta_s = satsin(delta_sm, x_s2)`` (3.29)-(3.30), augmented state
+``x_a2 = (x_a1, x_s2)``, pair (3.31) with last column ``B_a1 satsin(delta_sm, x_s2)/x_s2``,
+``B_a2 = e_6``, weight ``Q2 = diag(Q1, R1 q_s2(x_s2))`` with ``q_s2 = (satsin/x_s2)^2`` (3.33),
+``R2 = 5`` (Cases A2-A5) and ``u_n = -R2^-1 B_a2^T P2(x_a2) x_a2`` (3.35).
+
+Discrete implementation (decision interval T = ``env.T``, the fin angle held over it):
+
+* the error integral uses the trapezoidal rule on the sampled errors:
+  ``x_s1[k] = x_s1[k-1] + T/2 (e[k-1] + e[k])`` with ``x_s1[0] = 0`` (both errors are known at
+  decision k, so the rule is causal);
+* the slack is integrated exactly for the held ``u_n[k]``: ``x_s2[k+1] = x_s2[k] + T u_n[k]``,
+  and the fin angle applied over the interval is the interval mean of the continuous-time
+  ``satsin(delta_sm, x_s2(t))`` along that linear ramp (closed form, so ``|delta_s| <= delta_sm``).
+  The thesis's Fig. 3.3(f) "control input (rad/s)" is ``u_n``: ``state["slack_rate"]``.
+
+The CARE is solved by the Hamiltonian eigenvector method (MacFarlane-Potter): the stable
+invariant subspace ``[X1; X2]`` of ``H = [[A, -b b^T/R], [-Q, -A^T]]`` gives
+``P = X2 X1^-1``; one LAPACK eigen-decomposition of a 12x12 matrix (batched over rows),
+with a real basis of the subspace in the single-row path. A solution is accepted only if the
+Hamiltonian has exactly N stable eigenvalues and the relative CARE residual is below 1e-9.
+Fallbacks, counted in ``diagnostics``: (1) ``scipy.linalg.solve_continuous_are``, same
+acceptance test; (2) the row's last good gain (initially the gain at the origin, whose pair is
+controllable, (3.17)). The controller never returns NaN. ``diagnostics`` keys: ``decisions``
+(row-decisions so far), ``fast_solver_failures``, ``scipy_fallbacks`` (successful),
+``last_good_gain_used`` and ``last_failure`` (message of the latest unresolved failure).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import scipy.linalg
+import scipy.linalg.lapack
+
+from auv_envs.models.remus import SDCForm, dynamics_coefficients, sdc_form
+from baselines.base import ControllerState, Policy
+
+__all__ = [
+    "SDRE",
+    "ConstrainedSDRE",
+    "solve_care",
+    "care_residual",
+    "satsin",
+    "satsin_ratio",
+    "satsin_interval_mean",
+]
+
+DEG = math.pi / 180.0
+_OBSERVATION_FIELDS = ("w", "q", "z", "theta", "z_ref", "U")
+#: Largest accepted relative CARE residual (see :func:`care_residual`).
+RESIDUAL_TOLERANCE = 1e-9
+_HALF_PI = 0.5 * math.pi
+
+
+# ----------------------------------------------------------------------------- satsin (3.30)
+def satsin(limit: float, x: Any) -> np.ndarray:
+    """``satsin(delta_sm, x)`` of (3.30): ``delta_sm sin x`` for ``|x| <= pi/2``, else ``delta_sm sgn x``."""
+    x = np.asarray(x, dtype=float)
+    return limit * np.sin(np.clip(x, -0.5 * np.pi, 0.5 * np.pi))
+
+
+def satsin_ratio(limit: float, x: Any) -> np.ndarray:
+    """``satsin(delta_sm, x) / x`` with its limit ``delta_sm`` at 0 (entry of (3.31), root of (3.33))."""
+    x = np.asarray(x, dtype=float)
+    zero = x == 0.0
+    return np.where(zero, limit, satsin(limit, x) / np.where(zero, 1.0, x))
+
+
+def _satsin_antiderivative(limit: float, x: np.ndarray) -> np.ndarray:
+    # F' = satsin: -cos x inside [-pi/2, pi/2] (F(+-pi/2) = 0), |x| - pi/2 outside.
+    return limit * (np.maximum(np.abs(x) - 0.5 * np.pi, 0.0) - np.cos(np.clip(x, -0.5 * np.pi, 0.5 * np.pi)))
+
+
+def satsin_interval_mean(limit: float, start: Any, end: Any) -> np.ndarray:
+    """Mean of ``satsin(limit, x)`` for x moving linearly from ``start`` to ``end``.
+
+    The fin angle to hold over a decision interval when the slack ramps with constant
+    ``u_n``; equals ``satsin(limit, start)`` when ``start == end``.
+    """
+    a = np.asarray(start, dtype=float)
+    b = np.asarray(end, dtype=float)
+    span = b - a
+    small = np.abs(span) < 1e-6
+    F = _satsin_antiderivative(limit, np.stack([a, b]))
+    mean = (F[1] - F[0]) / np.where(small, 1.0, span)
+    # Short ramps: midpoint rule (error below limit * span^2 / 24 < 1e-13), avoids cancellation.
+    return np.where(small, satsin(limit, 0.5 * (a + b)), mean)
+
+
+# ----------------------------------------------------------------------------- CARE
+def care_residual(A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float, P: np.ndarray) -> np.ndarray:
+    """Relative residual of ``A^T P + P A - P b b^T P / R + Q = 0`` per row (Frobenius norms).
+
+    ``||res|| / (2 ||A^T P|| + ||P b||^2 / R + ||Q||)``; shapes as in :func:`solve_care`.
+    """
+    AtP = np.swapaxes(A, -1, -2) @ P
+    Pb = np.einsum("...ij,...j->...i", P, b)
+    res = AtP + np.swapaxes(AtP, -1, -2) - Pb[..., :, None] * Pb[..., None, :] / R + Q
+    scale = 2.0 * np.linalg.norm(AtP, axis=(-2, -1)) + np.sum(Pb * Pb, axis=-1) / R + np.linalg.norm(Q, axis=(-2, -1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.linalg.norm(res, axis=(-2, -1)) / scale
+
+
+def solve_care(A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float) -> tuple[np.ndarray, np.ndarray]:
+    """Stabilizing solutions ``P`` of the single-input CARE for a batch of pairs.
+
+    ``A (n, N, N)``, ``b (n, N)`` or ``(N,)``, ``Q (n, N, N)``, ``R > 0``. Returns ``P (n, N, N)``
+    and ``ok (n,)``: rows where the Hamiltonian has exactly N stable eigenvalues, the solve
+    succeeded and the relative residual is below :data:`RESIDUAL_TOLERANCE`. Rows with
+    ``ok = False`` hold unusable values (never used by the policies).
+    """
+    A = np.asarray(A, dtype=float)
+    n, N = A.shape[0], A.shape[-1]
+    b = np.broadcast_to(np.asarray(b, dtype=float), (n, N))
+    Q = np.broadcast_to(np.asarray(Q, dtype=float), (n, N, N))
+    if n == 1:
+        P, ok = _solve_care_one(A[0], b[0], Q[0], float(R))
+        return (P if ok else np.full((N, N), np.nan))[None], np.array([ok])
+    H = np.empty((n, 2 * N, 2 * N))
+    H[:, :N, :N] = A
+    H[:, :N, N:] = -(b[:, :, None] * b[:, None, :]) / R
+    H[:, N:, :N] = -Q
+    H[:, N:, N:] = -np.swapaxes(A, -1, -2)
+    ok = np.isfinite(H).all(axis=(1, 2))
+    P = np.full((n, N, N), np.nan)
+    if not ok.any():
+        return P, ok
+    ev, V = np.linalg.eig(np.where(ok[:, None, None], H, 0.0))
+    order = np.argsort(ev.real, axis=-1)
+    wr_sorted = np.take_along_axis(ev.real, order, axis=-1)
+    V = np.take_along_axis(V, order[:, None, :N], axis=-1)
+    ok &= (wr_sorted[:, N - 1] < 0.0) & (wr_sorted[:, N] > 0.0)
+    X1t = np.swapaxes(V[:, :N, :], -1, -2)
+    X2t = np.swapaxes(V[:, N:, :], -1, -2)
+    with np.errstate(all="ignore"):
+        try:
+            P = np.real(np.linalg.solve(X1t, X2t))  # P^T = X1^-T X2^T
+        except np.linalg.LinAlgError:  # some X1 singular: row by row to isolate them
+            for j in range(n):
+                try:
+                    P[j] = np.real(np.linalg.solve(X1t[j], X2t[j]))
+                except np.linalg.LinAlgError:
+                    ok[j] = False
+        P = 0.5 * (P + np.swapaxes(P, -1, -2))
+        ok &= np.isfinite(P).all(axis=(1, 2))
+        ok &= care_residual(A, b, Q, R, P) < RESIDUAL_TOLERANCE
+    return P, ok
+
+
+def _solve_care_one(A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float) -> tuple[np.ndarray | None, bool]:
+    """Single-pair path of :func:`solve_care` with direct LAPACK calls (real arithmetic).
+
+    Returns ``(P, True)`` or ``(None, False)``; written with few numpy calls (per-decision path).
+    """
+    N = A.shape[0]
+    H = np.empty((2 * N, 2 * N))
+    H[:N, :N] = A
+    H[:N, N:] = np.multiply.outer(b, b * (-1.0 / R))
+    np.negative(Q, out=H[N:, :N])
+    np.negative(A.T, out=H[N:, N:])
+    if not np.isfinite(H).all():
+        return None, False
+    wr, _, _, vr, info = _dgeev(H, compute_vl=0)
+    order = wr.argsort()
+    if info != 0 or not (wr[order[N - 1]] < 0.0 < wr[order[N]]):
+        return None, False
+    # dgeev stores a conjugate pair as (Re v, Im v) in adjacent columns with the same real
+    # part: both are selected together and span the same real invariant subspace.
+    V = vr[:, order[:N]]
+    _, _, Pt, info = _dgesv(V[:N].T, V[N:].T)  # P^T = X1^-T X2^T
+    if info != 0:
+        return None, False
+    P = 0.5 * (Pt + Pt.T)
+    AtP = A.T @ P
+    Pb = P @ b
+    res = (AtP + AtP.T + Q - np.multiply.outer(Pb, Pb / R)).ravel()
+    AtP = AtP.ravel()
+    scale = 2.0 * math.sqrt(AtP @ AtP) + (Pb @ Pb) / R + math.sqrt(Q.ravel() @ Q.ravel())
+    if not (math.sqrt(res @ res) < RESIDUAL_TOLERANCE * scale):  # also false for NaN
+        return None, False
+    return P, True
+
+
+_dgeev = scipy.linalg.lapack.dgeev
+_dgesv = scipy.linalg.lapack.dgesv
+
+
+def _scipy_care(A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float) -> np.ndarray | None:
+    """scipy's CARE for one pair, with the same acceptance test; None on failure."""
+    try:
+        with np.errstate(all="ignore"):
+            P = scipy.linalg.solve_continuous_are(A, b[:, None], Q, np.array([[R]]))
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    P = 0.5 * (P + P.T)
+    if not np.isfinite(P).all() or not care_residual(A, b, Q, R, P) < RESIDUAL_TOLERANCE:
+        return None
+    return P
+
+
+# ----------------------------------------------------------------------------- policies
+def _weight_matrix(q: Any, n: int, label: str) -> np.ndarray:
+    arr = np.asarray(q, dtype=float)
+    if arr.ndim == 0:
+        M = float(arr) * np.eye(n)
+    elif arr.shape == (n,):
+        M = np.diag(arr)
+    elif arr.shape == (n, n):
+        M = 0.5 * (arr + arr.T)
+    else:
+        raise ValueError(f"{label} must be a scalar, a length-{n} diagonal or an {n}x{n} matrix, got shape {arr.shape}")
+    if not np.isfinite(M).all() or not np.all(np.linalg.eigvalsh(M) > 0):
+        raise ValueError(f"{label} must be symmetric positive definite (finite), got {q!r}")
+    return M
+
+
+def _positive(value: Any, label: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating) or not (0 < value < math.inf):
+        raise ValueError(f"{label} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+class _SDREBase(Policy):
+    """Shared parts: observation layout, nominal SDC at the observed speed, integral, CARE."""
+
+    n_augmented = 5
+
+    def __init__(self, env: gym.Env, q1: Any, r1: float) -> None:
+        super().__init__(env)
+        fields = tuple(getattr(self.env, "observation_fields", ()))
+        if fields != _OBSERVATION_FIELDS or not hasattr(self.env, "nominal_model"):
+            raise TypeError(f"{self.name} needs a DivePlane-v0 environment, got observation fields {fields}")
+        self.model = self.env.nominal_model
+        self.T = float(self.env.T)
+        self.control_limit = float(self.env.control_limit)
+        self.Q1 = _weight_matrix(q1, 5, "q1")
+        self.R1 = _positive(r1, "r1")
+        self.diagnostics = {
+            "decisions": 0,
+            "fast_solver_failures": 0,
+            "scipy_fallbacks": 0,
+            "last_good_gain_used": 0,
+            "last_failure": None,
+        }
+        self._cached_U: np.ndarray | None = None
+        self._cached_coefficients: np.ndarray | None = None
+
+    # -------------------------------------------------------------- pieces
+    def _coefficients(self, U: np.ndarray) -> np.ndarray:
+        """Nominal coefficients (n, 19) at the observed speeds (float32 rounding snapped)."""
+        cached = self._cached_U
+        if cached is not None and cached.shape == U.shape and (cached == U).all():
+            return self._cached_coefficients
+        snapped = np.where(np.abs(U - self.model.U) <= 1e-6 * self.model.U, self.model.U, U)
+        if np.all(snapped == self.model.U):
+            coefficients = np.broadcast_to(self.model.coefficients, (len(U), self.model.coefficients.size))
+        else:
+            coefficients = dynamics_coefficients(self.model.params, snapped)
+        self._cached_U, self._cached_coefficients = U.copy(), coefficients
+        return coefficients
+
+    def _sdc(self, observation: np.ndarray) -> SDCForm:
+        """Nominal SDC form (3.7) at the rows' states and speeds, with a leading batch axis."""
+        coefficients = self._coefficients(observation[:, 5])
+        if observation.shape[0] == 1:  # scalar fast path of the model
+            s = sdc_form(observation[0, :4], coefficients[0])
+            return SDCForm(s.A[None], s.B[None], s.d[None])
+        return sdc_form(observation[:, :4], coefficients)
+
+    def _error_integral(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        """Trapezoidal update of x_s1 (3.12) from the previous and the current sampled error."""
+        e = observation[:, 2] - observation[:, 4]
+        increment = (0.5 * self.T) * (state["previous_error"] + e)
+        state["x_s1"] = state["x_s1"] + np.where(state["started"], increment, 0.0)
+        state["previous_error"] = e
+        state["started"] = np.ones_like(state["started"])
+        return state["x_s1"]
+
+    def _gains(self, A: np.ndarray, b: np.ndarray, Q: np.ndarray, R: float, state: ControllerState) -> np.ndarray:
+        """Gains ``b^T P / R`` per row, with the documented fallbacks; updates the last good gains."""
+        n = A.shape[0]
+        self.diagnostics["decisions"] += n
+        if n == 1:  # the common single-env case: skip the batch bookkeeping
+            P1, ok1 = _solve_care_one(A[0], b[0], Q[0], R)
+            if ok1:
+                gain = b[0] @ P1
+                gain /= R
+                state["gain"][0] = gain
+                return gain[None]
+            ok = np.array([False])
+            gains = np.zeros((1, A.shape[-1]))
+        else:
+            P, ok = solve_care(A, b, Q, R)
+            gains = np.einsum("ni,nij->nj", b, np.where(ok[:, None, None], P, 0.0)) / R
+        for i in np.flatnonzero(~ok):
+            self.diagnostics["fast_solver_failures"] += 1
+            Pi = _scipy_care(A[i], b[i], Q[i], R)
+            if Pi is not None:
+                self.diagnostics["scipy_fallbacks"] += 1
+                gains[i] = b[i] @ Pi / R
+                ok[i] = True
+            else:
+                self.diagnostics["last_good_gain_used"] += 1
+                self.diagnostics["last_failure"] = (
+                    f"decision {self.diagnostics['decisions']}, row {i}: no accepted CARE solution "
+                    "(Hamiltonian solver and scipy); the row's last good gain was kept"
+                )
+                gains[i] = state["gain"][i]
+        state["gain"][ok] = gains[ok]
+        return gains
+
+    def _origin_gain(self) -> np.ndarray:
+        origin = np.zeros((1, len(_OBSERVATION_FIELDS)))
+        origin[0, 5] = self.model.U
+        A, b, Q, R = self._pair(origin, None)
+        P = _scipy_care(A[0], b[0], Q[0], R)
+        if P is None:
+            raise ValueError(f"{self.name}: no stabilizing CARE solution at the origin; check q1, r1 (and r2)")
+        return b[0] @ P / R
+
+    def _pair(
+        self, observation: np.ndarray, x_s2: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The nominal pointwise pair ``(A_a, B_a)`` and weights ``(Q, R)`` at the rows' states.
+
+        ``x_s2`` is the slack (constrained law only; None = 0).
+        """
+        raise NotImplementedError
+
+
+class SDRE(_SDREBase):
+    """Unconstrained SDRE depth controller (3.12)-(3.18); design keywords ``q1`` (Q1), ``r1`` (R1)."""
+
+    name = "sdre"
+    n_augmented = 5
+
+    def __init__(self, env: gym.Env, q1: Any = 100.0, r1: float = 1.0) -> None:
+        super().__init__(env, q1, r1)
+        self._A_template = np.zeros((5, 5))
+        self._A_template[4, 2] = 1.0  # x_s1' = C x - z_r (3.12)-(3.13)
+        self._Q1_batch = self.Q1[None]
+        self.K0 = self._origin_gain()
+
+    def initial_state(self, n: int) -> ControllerState:
+        return {
+            "x_s1": np.zeros(n),
+            "previous_error": np.zeros(n),
+            "started": np.zeros(n, dtype=bool),
+            "gain": np.tile(self.K0, (n, 1)),
+        }
+
+    def _pair(
+        self, observation: np.ndarray, x_s2: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        n = observation.shape[0]
+        if n == 1:  # single row: preassembled template (per-decision path)
+            s = sdc_form(observation[0, :4], self._coefficients(observation[:, 5])[0])
+            A = self._A_template.copy()
+            A[:4, :4] = s.A
+            b = np.zeros(5)
+            b[:4] = s.B
+            return A[None], b[None], self._Q1_batch, self.R1
+        sdc = self._sdc(observation)
+        A = np.zeros((n, 5, 5))
+        A[:, :4, :4] = sdc.A
+        A[:, 4, 2] = 1.0  # x_s1' = C x - z_r (3.12)-(3.13)
+        b = np.zeros((n, 5))
+        b[:, :4] = sdc.B
+        return A, b, np.broadcast_to(self.Q1, (n, 5, 5)), self.R1
+
+    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        x_s1 = self._error_integral(observation, state)
+        A, b, Q, R = self._pair(observation, None)
+        K = self._gains(A, b, Q, R, state)
+        delta = -(np.sum(K[:, :4] * observation[:, :4], axis=1) + K[:, 4] * x_s1)  # (3.18)
+        return (delta / self.control_limit)[:, None]
+
+
+class ConstrainedSDRE(_SDREBase):
+    """Fin-constrained SDRE (3.27)-(3.35) with the satsin slack variable.
+
+    Design keywords: ``q1`` (Q1), ``r1`` (R1), ``r2`` (R2), ``fin_limit`` (delta_sm [rad];
+    default: the env's ``control_limit``, 20 deg in Cases A2-A5).
+    """
+
+    name = "sdre-constrained"
+    n_augmented = 6
+
+    def __init__(
+        self, env: gym.Env, q1: Any = 100.0, r1: float = 1.0, r2: float = 5.0, fin_limit: float | None = None
+    ) -> None:
+        super().__init__(env, q1, r1)
+        self.R2 = _positive(r2, "r2")
+        limit = self.control_limit if fin_limit is None else fin_limit
+        self.fin_limit = _positive(limit, "fin_limit")
+        if self.fin_limit > math.pi / 2:
+            raise ValueError(f"fin_limit must be in (0, pi/2] rad, got {fin_limit!r}")
+        self._b = np.zeros(6)
+        self._b[5] = 1.0  # B_a2 = e_6 (3.31)
+        self._A_template = np.zeros((6, 6))
+        self._A_template[4, 2] = 1.0
+        self._Q_template = np.zeros((6, 6))
+        self._Q_template[:5, :5] = self.Q1
+        self.K0 = self._origin_gain()
+
+    def initial_state(self, n: int) -> ControllerState:
+        return {
+            "x_s1": np.zeros(n),
+            "previous_error": np.zeros(n),
+            "started": np.zeros(n, dtype=bool),
+            "x_s2": np.zeros(n),
+            "slack_rate": np.zeros(n),
+            "gain": np.tile(self.K0, (n, 1)),
+        }
+
+    def _pair(
+        self, observation: np.ndarray, x_s2: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        n = observation.shape[0]
+        x_s2 = np.zeros(n) if x_s2 is None else x_s2
+        if n == 1:  # single row: scalar ratio and preassembled templates (per-decision path)
+            s = sdc_form(observation[0, :4], self._coefficients(observation[:, 5])[0])
+            xs = float(x_s2[0])
+            r = self.fin_limit if xs == 0.0 else self.fin_limit * math.sin(max(-_HALF_PI, min(_HALF_PI, xs))) / xs
+            A = self._A_template.copy()
+            A[:4, :4] = s.A
+            A[:4, 5] = s.B * r
+            Q = self._Q_template.copy()
+            Q[5, 5] = self.R1 * r * r
+            return A[None], self._b[None], Q[None], self.R2
+        sdc = self._sdc(observation)
+        ratio = satsin_ratio(self.fin_limit, x_s2)
+        A = np.zeros((n, 6, 6))
+        A[:, :4, :4] = sdc.A
+        A[:, 4, 2] = 1.0
+        A[:, :4, 5] = sdc.B * ratio[:, None]  # B_a1 satsin(delta_sm, x_s2) / x_s2 (3.31)
+        Q = np.zeros((n, 6, 6))
+        Q[:, :5, :5] = self.Q1
+        Q[:, 5, 5] = self.R1 * ratio * ratio  # R1 q_s2(x_s2) (3.33)
+        return A, np.broadcast_to(self._b, (n, 6)), Q, self.R2
+
+    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        x_s1 = self._error_integral(observation, state)
+        x_s2 = state["x_s2"]
+        A, b, Q, R = self._pair(observation, x_s2)
+        K = self._gains(A, b, Q, R, state)
+        u_n = -(np.sum(K[:, :4] * observation[:, :4], axis=1) + K[:, 4] * x_s1 + K[:, 5] * x_s2)  # (3.35)
+        x_s2_next = x_s2 + self.T * u_n  # (3.28), exact for u_n held over the interval
+        delta = satsin_interval_mean(self.fin_limit, x_s2, x_s2_next)
+        state["x_s2"] = x_s2_next
+        state["slack_rate"] = u_n
+        return (delta / self.control_limit)[:, None]

@@ -1,0 +1,218 @@
+"""DivePlane-v0: spaces, checkers, dynamics against the model, reward/termination rules, scenarios."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import auv_envs  # noqa: F401  (registers the environments)
+from auv_envs.envs.dive_plane import OBSERVATION_FIELDS, DivePlaneEnv
+from auv_envs.models.remus import (
+    RemusDivePlaneModel,
+    dynamics_coefficients,
+    perturb_parameters,
+    remus_parameters,
+    rk4_step,
+)
+from auv_envs.references import SetPoint
+from auv_envs.scenarios import get_scenario, scenario_names
+
+DEG = math.pi / 180.0
+
+
+def rollout(env: DivePlaneEnv, actions: list[float], seed: int = 0) -> tuple[np.ndarray, list[dict], list[float]]:
+    obs, info = env.reset(seed=seed)
+    observations, infos, rewards = [obs], [info], []
+    for a in actions:
+        obs, r, terminated, truncated, info = env.step(np.array([a], dtype=np.float32))
+        observations.append(obs)
+        infos.append(info)
+        rewards.append(r)
+        if terminated or truncated:
+            break
+    return np.array(observations), infos, rewards
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"scenario": "ch3-random"}, {"scenario": "ch3-A5", "render_mode": "rgb_array"}])
+def test_gymnasium_and_sb3_env_checkers_pass_without_warnings(kwargs):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("DivePlane-v0", **kwargs).unwrapped)
+        sb3_check_env(gym.make("DivePlane-v0", **kwargs).unwrapped)
+
+
+def test_gym_make_wrappers_and_generic_attributes():
+    env = gym.make("DivePlane-v0", scenario="ch3-A2")
+    base = env.unwrapped
+    assert isinstance(base, DivePlaneEnv)
+    assert base.T == 0.05 and base.n_steps == 1200 and base.scenario.name == "ch3-A2"
+    assert base.control_limit == pytest.approx(20 * DEG)
+    assert isinstance(base.nominal_model, RemusDivePlaneModel)
+    assert base.observation_fields == OBSERVATION_FIELDS == ("w", "q", "z", "theta", "z_ref", "U")
+    _, info = env.reset(seed=0)
+    assert set(base.signal_names.values()) <= set(info)
+    assert env.spec.max_episode_steps is None  # truncation is the env's own
+
+
+def test_step_equals_the_model_integrated_with_the_held_fin_angle():
+    env = DivePlaneEnv(depth=1.0, speed=1.54, plant_perturbation=-0.25, dt=0.1)
+    assert env.substeps == 5
+    actions = [0.3, -0.5, 1.0, 0.2, -1.0, 0.0]
+    obs, infos, _ = rollout(env, actions)
+    true = perturb_parameters(remus_parameters(U=1.54), perturbation=-0.25)
+    c = dynamics_coefficients(true)
+    x = np.zeros(4)
+    for k, a in enumerate(actions):
+        a = float(np.float32(a))  # the action reaches the env as float32
+        x = rk4_step(x, a * 20 * DEG, 0.1, c, substeps=5)
+        assert infos[k + 1]["z"] == pytest.approx(x[2], abs=1e-14)
+        np.testing.assert_allclose([infos[k + 1][n] for n in ("w", "q", "z", "theta")], x, atol=1e-14)
+        np.testing.assert_allclose(obs[k + 1][:4], x.astype(np.float32))
+        assert infos[k + 1]["fin_angle"] == pytest.approx(a * 20 * DEG)
+        assert infos[k + 1]["fin_angle_deg"] == pytest.approx(a * 20)
+        assert infos[k + 1]["fin_saturated"] == (abs(a) >= 1.0)
+    assert obs[-1][4] == pytest.approx(1.0) and obs[-1][5] == pytest.approx(1.54)
+    # The nominal model is unperturbed; the true one is not exposed through it.
+    assert env.nominal_model.params == remus_parameters(U=1.54)
+
+
+def test_reward_is_documented_formula_and_order_one():
+    env = DivePlaneEnv(depth=1.5, dt=0.05, duration=2.0)
+    _, infos, rewards = rollout(env, [0.5] * 3)
+    for info, r in zip(infos[1:], rewards, strict=True):
+        assert r == pytest.approx(-((info["z"] - 1.5) ** 2 + 0.1 * 0.25))
+        assert -3.0 < r < 0.0
+
+
+def test_termination_charges_the_remaining_steps_at_the_bound_cost():
+    # Full nose-up fin drives the pitch past a small bound quickly.
+    env = DivePlaneEnv(depth=0.0, max_pitch=5 * DEG, duration=20.0)
+    env.reset(seed=0)
+    total, k = 0.0, 0
+    while True:
+        _, r, terminated, truncated, info = env.step(np.array([-1.0], dtype=np.float32))
+        total += r
+        k += 1
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and abs(info["theta"]) > 5 * DEG
+    bound = (env.max_depth_error / env.depth_error_scale) ** 2 + env.fin_weight
+    assert r <= -bound * (env.n_steps - k)
+    # Ending early never pays: even the perfect zero-cost policy (cost 0 per step) beats it,
+    # and any run that lasts collects at least -bound per step.
+    assert total < -bound * (env.n_steps - k)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(1, dtype=np.float32))
+
+
+def test_truncation_at_duration_without_timelimit():
+    env = DivePlaneEnv(depth=0.0, duration=1.0, dt=0.1)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(10)]
+    assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
+
+
+def test_bad_actions_raise_and_leave_the_state_untouched():
+    env = DivePlaneEnv(depth=1.0)
+    env.reset(seed=0)
+    env.step(np.array([0.4], dtype=np.float32))
+    before = (env._k, env._w, env._q, env._z, env._theta, env._X)
+    for bad in (np.array([np.nan]), np.array([np.inf]), np.zeros(2), np.zeros((1, 1, 2)), "x", None):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+        assert (env._k, env._w, env._q, env._z, env._theta, env._X) == before
+    _, _, _, _, info = env.step(np.array([3.0], dtype=np.float32))  # finite, out of range: clipped
+    assert info["fin_saturated"] and info["fin_angle"] == pytest.approx(20 * DEG)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"dt": 0.0}, ValueError, "dt"),
+        ({"max_fin_angle": 2.0}, ValueError, "max_fin_angle"),
+        ({"speed": -1.0}, ValueError, "speed"),
+        ({"speed": (2.0, 1.0)}, ValueError, "speed"),
+        ({"depth": "deep"}, ValueError, "depth"),
+        ({"depth": float("nan")}, ValueError, "depth"),
+        ({"parameter_set": "remus100"}, ValueError, "parameter_set"),
+        ({"plant_perturbation": 0.25, "plant_uncertainty": 0.1}, ValueError, "at most one"),
+        ({"plant_factors": {"mass": 1.1}}, ValueError, "unknown plant factor"),
+        ({"plant_uncertainty": 1.0}, ValueError, "plant_uncertainty"),
+        ({"initial_state": (0, 0, 0)}, ValueError, "initial_state"),
+        ({"scenario": "ch4-A1"}, ValueError, "unknown scenario"),
+        ({"render_mode": "human"}, ValueError, "render_mode"),
+        ({"duration": 0.01}, ValueError, "duration"),
+        ({"fin_limit": 0.3}, TypeError, "valid"),
+    ],
+)
+def test_bad_keywords_raise(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        DivePlaneEnv(**kwargs)
+
+
+def test_reset_seed_reproduces_random_episodes_bit_for_bit():
+    env = DivePlaneEnv(scenario="ch3-random")
+    rng = np.random.default_rng(5)
+    actions = list(rng.uniform(-1, 1, size=40))
+    obs1, infos1, r1 = rollout(env, actions, seed=11)
+    plant1 = env.true_model.params
+    obs2, infos2, r2 = rollout(env, actions, seed=11)
+    np.testing.assert_array_equal(obs1, obs2)
+    assert r1 == r2 and infos1 == infos2 and env.true_model.params == plant1
+    obs3, _, _ = rollout(env, actions, seed=12)
+    assert not np.array_equal(obs1[0], obs3[0])  # another depth command / speed
+    lo, hi = env.speed_range
+    assert lo <= obs1[0][5] <= hi and abs(obs1[0][4]) <= env.depth_range
+    # The true plant is perturbed within +-25 %, the nominal model is not.
+    ratio = env.true_model.params.M_qq / env.nominal_model.params.M_qq
+    assert 0.75 <= ratio <= 1.25 and ratio != 1.0
+
+
+def test_shaped_depth_command_and_initial_state():
+    cmd = SetPoint(target=2.0, rate=0.2)
+    env = DivePlaneEnv(depth=cmd, initial_state=(0.0, 0.0, 0.5, 0.0), dt=0.1, duration=10.0)
+    obs, _ = env.reset(seed=0)
+    assert obs[2] == pytest.approx(0.5) and obs[4] == 0.0
+    obs, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert info["reference"] == pytest.approx(2.0 * (1 - math.exp(-0.2 * 0.1)))
+
+
+def test_render_rgb_array():
+    env = DivePlaneEnv(scenario="ch3-A2", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.array([0.5], dtype=np.float32))
+    img = env.render()
+    assert img.shape == (300, 600, 3) and img.dtype == np.uint8 and (img != 255).any()
+    assert DivePlaneEnv().render() is None
+
+
+def test_chapter_3_scenarios_configure_the_thesis_cases():
+    names = scenario_names("ch3-A*")
+    assert {"ch3-A1", "ch3-A2", "ch3-A3", "ch3-A3-minus", "ch3-A4", "ch3-A4-nominal", "ch3-A4-plus", "ch3-A5"} <= set(
+        names
+    )
+    for name in names:
+        sc = get_scenario(name, "DivePlane-v0")
+        env = DivePlaneEnv(scenario=name)
+        assert sc.claim and sc.controllers
+        assert env.initial_state == (0.0, 0.0, 0.0, 0.0)
+        p, nominal = env.true_model.params, env.nominal_model.params
+        factor = 1.0 + (sc.env_kwargs.get("plant_perturbation") or 0.0)
+        assert p.Z_uw == pytest.approx(factor * nominal.Z_uw) and p.M_qdot == pytest.approx(factor * nominal.M_qdot)
+    a1 = DivePlaneEnv(scenario="ch3-A1")
+    assert a1.control_limit == pytest.approx(90 * DEG) and a1.episode_command == 0.65 and a1.nominal_model.U == 2.0
+    a4 = DivePlaneEnv(scenario="ch3-A4")
+    assert a4.nominal_model.U == 1.54 and a4.episode_command == 1.0
+    a5 = DivePlaneEnv(scenario="ch3-A5")
+    assert a5.nominal_model.params.W == a5.nominal_model.params.B == a5.true_model.params.B
+    # The caller's perturbation replaces the scenario's.
+    env = DivePlaneEnv(scenario="ch3-A3", plant_uncertainty=0.1)
+    assert env.plant_perturbation is None and env.plant_uncertainty == 0.1
