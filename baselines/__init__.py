@@ -18,7 +18,7 @@ from baselines.mrac_output import MRACOutput
 from baselines.mrac_state import MRACState
 from baselines.sdre import SDRE, ConstrainedSDRE
 
-__all__ = ["Policy", "make", "names", "register"]
+__all__ = ["Policy", "design_parameters", "make", "names", "policy_class", "register"]
 
 _REGISTRY: dict[str, type[Policy]] = {}
 
@@ -36,12 +36,23 @@ def names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make(name: str, env: gym.Env, **design: Any) -> Policy:
-    """Create the policy ``name`` for ``env`` with design overrides ``design``."""
+def policy_class(name: str) -> type[Policy]:
+    """The class registered as ``name`` (for its design keywords and ``env_kwargs``)."""
     cls = _REGISTRY.get(name)
     if cls is None:
         raise ValueError(f"unknown controller {name!r}; valid: {names()}")
-    valid = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "env")]
+    return cls
+
+
+def design_parameters(name: str) -> list[str]:
+    """Design keywords accepted by ``make(name, env, ...)``."""
+    return [p for p in inspect.signature(policy_class(name).__init__).parameters if p not in ("self", "env")]
+
+
+def make(name: str, env: gym.Env, **design: Any) -> Policy:
+    """Create the policy ``name`` for ``env`` with design overrides ``design``."""
+    cls = policy_class(name)
+    valid = design_parameters(name)
     unknown = sorted(set(design) - set(valid))
     if unknown:
         raise TypeError(f"unknown design parameter(s) {unknown} for {name!r}; valid: {valid}")

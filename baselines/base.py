@@ -39,6 +39,9 @@ class Policy(ABC):
 
     #: Name under which :func:`baselines.make` creates the policy.
     name: str = ""
+    #: Environment keywords the policy needs (e.g. ``{"observation": "output"}`` for the
+    #: output-feedback controllers); the evaluation script builds the env with them.
+    env_kwargs: dict[str, Any] = {}  # read-only class-level declaration
 
     def __init__(self, env: gym.Env) -> None:
         self.env = env.unwrapped

@@ -106,7 +106,10 @@ def rollout(
     signals = {k: np.array([r.get(k, np.nan) for r in records], dtype=float) for k in keys}
     return Trace(
         signals=signals,
-        actions=np.array(actions, dtype=float).reshape(len(actions), -1),
+        # (0, action size) when the policy failed before its first action
+        actions=np.array(actions, dtype=float).reshape(len(actions), -1)
+        if actions
+        else np.zeros((0, env.action_space.shape[0] if env.action_space.shape else 1)),
         rewards=np.array(rewards, dtype=float),
         status=status,
         reason=reason,

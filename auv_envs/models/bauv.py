@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.linalg
@@ -396,6 +396,17 @@ class IntersampleResponse:
     moment: np.ndarray
 
 
+@lru_cache(maxsize=64)
+def _intersample_propagators(
+    params: BAUVParameters, wave: WaveDisturbance | None, T: float, n_points: int
+) -> np.ndarray:
+    """Rows 0-2 of ``expm(Z tau_j)`` for ``n_points`` equispaced ``tau_j`` in ``[0, T]``: (n_points, 3, dim)."""
+    Z = _augmented_generator(params, wave)
+    out = np.array([scipy.linalg.expm(Z * tau)[:3] for tau in np.linspace(0.0, T, n_points)])
+    out.setflags(write=False)
+    return out
+
+
 def intersample_response(
     params: BAUVParameters,
     x0: np.ndarray,
@@ -408,13 +419,14 @@ def intersample_response(
     """Exact states, net fin force and moment at ``n_points`` equispaced times in ``[t0, t0+T]``.
 
     ``t0`` must be a multiple of the fin period (a decision instant). Uses one matrix
-    exponential per point, so it is meant for plots and diagnostics, not the stepping path.
+    exponential per point (cached per plant and ``n_points``, since figures call this at every
+    step), so it is meant for plots and diagnostics, not the stepping path.
     """
     if n_points < 2:
         raise ValueError(f"n_points must be >= 2, got {n_points}")
-    Z = _augmented_generator(params, wave)
+    propagators = _intersample_propagators(params, wave, float(T), int(n_points))
     nh = 2 * params.n_harmonics + 1
-    z0 = np.zeros(Z.shape[0])
+    z0 = np.zeros(propagators.shape[2])
     z0[:3] = x0
     phi0 = harmonic_basis(t0, params.fin_frequency, params.n_harmonics)
     z0[3 : 3 + nh] = phi0
@@ -422,9 +434,8 @@ def intersample_response(
     if wave is not None:
         ww = 2.0 * np.pi * wave.frequency * t0
         z0[-2:] = (math.sin(ww), math.cos(ww))
-    taus = np.linspace(0.0, T, n_points)
-    xs = np.array([(scipy.linalg.expm(Z * tau) @ z0)[:3] for tau in taus])
-    t = t0 + taus
+    xs = propagators @ z0
+    t = t0 + np.linspace(0.0, T, n_points)
     force, moment = fin_force_moment(t, beta, params)
     if wave is not None:
         fw, mw = wave.force_moment(t)
