@@ -295,7 +295,15 @@ _SDRE_A1 = {"q1": 100.0, "r1": 1.0}
 _SDRE_A2 = {"q1": 100.0, "r1": 1.0, "r2": 5.0}
 
 
-def _ch3(name: str, title: str, env_kwargs: dict[str, Any], unconstrained: bool, claim: str, figure: str) -> None:
+def _ch3(
+    name: str,
+    title: str,
+    env_kwargs: dict[str, Any],
+    unconstrained: bool,
+    claim: str,
+    figure: str,
+    expected: dict[str, tuple[str, float]] | None = None,
+) -> None:
     register_scenario(
         Scenario(
             name=name,
@@ -306,10 +314,13 @@ def _ch3(name: str, title: str, env_kwargs: dict[str, Any], unconstrained: bool,
             design=_SDRE_A1 if unconstrained else _SDRE_A2,
             claim=claim,
             figure=figure,
+            expected=expected or {},
         )
     )
 
 
+# "converges" (A4) is read as: settles within the 60 s episode.
+_CONVERGES = {"settling_time": ("below", 60.0)}
 _ch3(
     "ch3-A1",
     "Nominal, unconstrained fin: U = 2 m/s, z_r = 0.65 m",
@@ -317,6 +328,7 @@ _ch3(
     True,
     "desired depth attained, but the fin angle exceeds 50 deg",
     "Fig. 3.2",
+    {"peak_control": ("above", 50 * DEG), **_CONVERGES},
 )
 _ch3(
     "ch3-A2",
@@ -325,6 +337,7 @@ _ch3(
     False,
     "depth converges in about 15 s; fin saturates briefly; w and theta settle at non-zero values (W != B)",
     "Fig. 3.3",
+    {"settling_time": ("about", 15.0)},
 )
 _ch3(
     "ch3-A3",
@@ -333,6 +346,7 @@ _ch3(
     False,
     "depth regulated and the state converges in about 15 s; fin saturates in the transient",
     "Fig. 3.4",
+    {"settling_time": ("about", 15.0)},
 )
 _ch3(
     "ch3-A3-minus",
@@ -341,6 +355,7 @@ _ch3(
     False,
     "output regulation accomplished in about 25 s",
     "Fig. 3.5",
+    {"settling_time": ("about", 25.0)},
 )
 _ch3(
     "ch3-A4",
@@ -349,6 +364,7 @@ _ch3(
     False,
     "depth control accomplished, state converges, fin saturates only briefly; slower than at U = 2 m/s",
     "Fig. 3.6",
+    _CONVERGES,
 )
 _ch3(
     "ch3-A4-nominal",
@@ -357,6 +373,7 @@ _ch3(
     False,
     "depth control accomplished and the state converges (figure not shown in the thesis)",
     "",
+    _CONVERGES,
 )
 _ch3(
     "ch3-A4-plus",
@@ -365,6 +382,7 @@ _ch3(
     False,
     "depth control accomplished and the state converges (figure not shown in the thesis)",
     "",
+    _CONVERGES,
 )
 _ch3(
     "ch3-A5",
@@ -373,6 +391,7 @@ _ch3(
     False,
     "desired depth attained, slightly better than Fig. 3.5; the state converges to the origin (w, theta -> 0)",
     "Fig. 3.7",
+    {"settling_time": ("below", 25.0)},  # "slightly better than Fig. 3.5" (about 25 s)
 )
 _ch3(
     "ch3-random",
