@@ -246,7 +246,7 @@ _bauv(
 # of 0.01 from 0 to 1": read as tau_k = 0.01 k per sample, NOT capped at 1 (ramp_cap=None;
 # "0 to 1" read as tau's range over the first 100 samples): r then reaches 98 % at 35 s, the "about
 # 35 s" the thesis reports for A1 and A2; with tau capped at 1 (k = 100) it takes 98 s and the
-# kink at k = 100 saturates the bias (docs/reproduction/adaptive.md, "Command shaping").
+# kink at k = 100 saturates the bias (docs/reproduction.md (chapters 4-6), "Command shaping").
 _ch6 = ("indirect-adaptive",)
 _bauv(
     "ch6-A1",

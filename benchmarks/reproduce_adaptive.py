@@ -1,4 +1,4 @@
-"""Tables of docs/reproduction/adaptive.md: the thesis cases of sections 4.3, 5.3, 6.4 and more.
+"""Tables of docs/reproduction.md (chapters 4-6): the thesis cases of sections 4.3, 5.3, 6.4 and more.
 
 Run: ``/work/venv/bin/python benchmarks/reproduce_adaptive.py`` (about 20 s). Prints markdown.
 

@@ -422,3 +422,16 @@ def test_figure_written_with_intersample_panels(tmp_path: Path) -> None:
     png = Path(_row(data, "heading-pd")["figure"])
     assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert data["settings"]["intersample_points"] == 9
+
+
+def test_markdown_replaces_only_the_generated_section(tmp_path) -> None:
+    from baselines.evaluate import MARKDOWN_BEGIN, MARKDOWN_END, write_markdown
+
+    doc = tmp_path / "report.md"
+    doc.write_text(f"# Report\nprose before\n{MARKDOWN_BEGIN}\nold table\n{MARKDOWN_END}\nprose after\n")
+    write_markdown(doc, "| new | table |\n")
+    text = doc.read_text()
+    assert text == f"# Report\nprose before\n{MARKDOWN_BEGIN}\n| new | table |\n{MARKDOWN_END}\nprose after\n"
+    fresh = tmp_path / "fresh.md"
+    write_markdown(fresh, "| t |\n")
+    assert fresh.read_text() == "| t |\n"

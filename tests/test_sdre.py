@@ -246,7 +246,7 @@ def test_closed_loop_is_deterministic_under_seeds():
 
 # ----------------------------------------------------------------------------- section 3.4 claims
 # Every claim is checked with both parameter sets; where they differ (A1's peak, A4 at -25 %)
-# the thesis is reproduced by "prestero2001" only (docs/reproduction/dive_plane.md).
+# the thesis is reproduced by "prestero2001" only (docs/reproduction.md, "Chapter 3").
 PARAMETER_SETS = ("thesis", "prestero2001")
 
 
