@@ -1053,7 +1053,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="relative tolerance of 'about' claims (default 0.3)",
     )
     parser.add_argument(
-        "--markdown", type=Path, metavar="PATH", help="write the tables as markdown; in a file with the generated-section markers (docs/reproduction.md) only that section is replaced"
+        "--markdown",
+        type=Path,
+        metavar="PATH",
+        help=(
+            "write the tables as markdown; in a file with the generated-section markers "
+            "(docs/reproduction.md) only that section is replaced"
+        ),
     )
     parser.add_argument("--list", action="store_true", help="list scenarios and controllers, then exit")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no table")
