@@ -25,3 +25,13 @@ def test_quick_start_is_two_one_line_commands() -> None:
 def test_ci_runs_the_readme_test_command() -> None:
     ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert quick_start_commands()[1] in ci_lines
+
+
+def test_readme_python_example_runs() -> None:
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```python\n(.*?)```", text, flags=re.S)
+    assert block is not None
+    namespace: dict = {}
+    exec(compile(block.group(1), "README.md", "exec"), namespace)
+    info = namespace["info"]
+    assert info["time"] == 30.0 and abs(info["psi"] - info["reference"]) < 1e-3
