@@ -15,6 +15,10 @@ if "BAUVYaw-v0" not in registry:
         vector_entry_point="auv_envs.vector.bauv_yaw:BAUVYawVectorEnv",
     )
 if "DivePlane-v0" not in registry:
-    register(id="DivePlane-v0", entry_point="auv_envs.envs.dive_plane:DivePlaneEnv")
+    register(
+        id="DivePlane-v0",
+        entry_point="auv_envs.envs.dive_plane:DivePlaneEnv",
+        vector_entry_point="auv_envs.vector.dive_plane:DivePlaneVectorEnv",
+    )
 
 __all__ = ["__version__"]

@@ -367,7 +367,8 @@ class BAUVYawEnv(gym.Env):
             obs = np.array((self._v, self._yaw_rate, self._psi, self._r[k], self._ym[k]), dtype=np.float32)
         else:
             obs = np.array((self._psi, self._r[k], self._ym[k]), dtype=np.float32)
-        if not np.isfinite(obs).all():  # only after a non-finite termination
+        # Non-finite only after a non-finite termination (finite states stay far from float32's range).
+        if not (math.isfinite(self._v) and math.isfinite(self._yaw_rate) and math.isfinite(self._psi)):
             obs = np.nan_to_num(obs, nan=0.0, posinf=np.finfo(np.float32).max, neginf=np.finfo(np.float32).min)
         return obs
 

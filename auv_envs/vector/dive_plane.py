@@ -1,0 +1,345 @@
+"""``DivePlane-v0`` as a native vector environment: one batched RK4 step for all rows.
+
+Row ``i`` is the single :class:`~auv_envs.envs.dive_plane.DivePlaneEnv` with the same settings
+and seed. Each row's reset *is* a single env's reset: the vector env keeps one single env per
+row and resets it (so the draws of true plant, speed and depth command, and their order, are
+the single env's own), then reads that episode's plant coefficients, speed and command
+sequence from it. The plant step is the single env's RK4 for arrays (the vector field in the model's matrix form,
+see :meth:`DivePlaneVectorEnv._rk4`); the reward, termination, observation and ``info`` rules below are
+the single env's, written for arrays (``tests/test_vector_env.py`` checks them against N
+single envs).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from auv_envs.envs import dive_plane as single
+from auv_envs.envs.dive_plane import DivePlaneEnv
+from auv_envs.models.remus import FEATURES, N_COEFFICIENTS
+from auv_envs.vector.bauv_yaw import parse_autoreset_mode
+
+__all__ = ["DivePlaneVectorEnv"]
+
+DEG = math.pi / 180.0
+
+
+class DivePlaneVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` independent ``DivePlane-v0`` environments stepped as one batch.
+
+    Created by ``gym.make_vec("DivePlane-v0", num_envs=N, **kwargs)`` or directly. Every
+    keyword of ``DivePlane-v0`` is accepted and means the same (shared by all rows: per-row
+    randomness comes from ``plant_uncertainty``, ``speed=(lo, hi)`` and ``depth="random"``
+    with per-row seeds), plus ``autoreset_mode``, ``max_episode_steps`` and ``return_info`` as in
+    :class:`~auv_envs.vector.bauv_yaw.BAUVYawVectorEnv`, whose docstring describes the seeding
+    convention (``seed=s`` gives row ``i`` the seed ``s + i``), the three autoreset modes
+    (default ``NextStep``, declared in ``metadata["autoreset_mode"]``), the in-env time limit,
+    the action checks (shape ``(num_envs, 1)``, ``ValueError`` on a wrong shape or NaN, state
+    untouched) and the ``info`` layout (the single env's keys as arrays with ``_key`` masks).
+
+    Attributes: ``single_env`` (build policies from it), ``nominal_model``, ``T``, ``dt``,
+    ``n_steps``, ``max_fin_angle``, ``control_limit``, ``observation_fields``,
+    ``signal_names``, ``row_envs`` (the per-row single envs that draw each row's episodes).
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+        return_info: bool = True,
+        render_mode: str | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        n = self.num_envs = int(num_envs)
+        if render_mode is not None:
+            raise ValueError(
+                "DivePlaneVectorEnv does not render; use render_mode=None, or "
+                "gym.make_vec(..., vectorization_mode='sync', render_mode=...) for frames"
+            )
+        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or int(max_episode_steps) != max_episode_steps or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        if not isinstance(return_info, bool | np.bool_):
+            raise TypeError(f"return_info must be a bool, got {return_info!r}")
+        self.return_info = bool(return_info)
+
+        self.row_envs = [DivePlaneEnv(**env_kwargs) for _ in range(n)]  # validates the settings
+        base = self.single_env = self.row_envs[0]
+        self.render_mode = None
+        self.scenario = base.scenario
+        self.nominal_model = base.nominal_model
+        self.T = self.dt = base.T
+        self.substeps = base.substeps
+        self.n_steps = base.n_steps
+        self.duration = base.duration
+        self.max_fin_angle = base.max_fin_angle
+        self.control_limit = base.control_limit
+        self.observation_fields = base.observation_fields
+        self.signal_names = dict(base.signal_names)
+        self._depth_error_scale, self._fin_weight = base.depth_error_scale, base.fin_weight
+        self._max_pitch, self._max_depth_error = base.max_pitch, base.max_depth_error
+        self.single_observation_space = base.observation_space
+        self.single_action_space = base.action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._high = base.observation_space.high
+
+        # Per-row plants: one shared coefficient vector unless plants or speeds differ per row.
+        lo, hi = base.speed_range
+        self._per_row_plants = base.plant_uncertainty > 0.0 or hi > lo
+        self._C = np.asfortranarray(np.array([env._c for env in self.row_envs]))  # (n, 19), columns contiguous
+        if self._C.shape[1] != N_COEFFICIENTS or len(FEATURES) != 9:
+            raise RuntimeError(f"unexpected coefficient layout {self._C.shape}")
+        self._U = np.array([env._U for env in self.row_envs])
+        self._state = np.zeros((4, n))  # rows w, q, z, theta
+        self._state[:] = np.array(base.initial_state)[:, None]
+        self._cos_th = np.cos(self._state[3])
+        self._sin_th = np.sin(self._state[3])
+        self._X = np.zeros(n)
+        self._k = np.zeros(n, dtype=np.int64)
+        self._done = np.zeros(n, dtype=bool)
+        self._offsets = np.arange(n) * (self.n_steps + 1)
+        self._r = np.array([env._r for env in self.row_envs])
+
+    # ------------------------------------------------------------------ per-row episodes
+    def _begin_episodes(self, rows: np.ndarray, seeds: Sequence[int | None] | None = None) -> None:
+        """Reset the rows' single envs (their draws) and load the new episodes."""
+        for i in rows.tolist():
+            env = self.row_envs[i]
+            env.reset(seed=None if seeds is None else seeds[i])
+            if self._per_row_plants:
+                self._C[i] = env._c
+                self._U[i] = env._U
+            command = env.episode_command  # a number is a constant depth (as the single env's np.full)
+            self._r[i] = command if isinstance(command, int | float) else env._r
+            self._state[:, i] = (env._w, env._q, env._z, env._theta)
+        th = self._state[3, rows]
+        self._cos_th[rows] = np.cos(th)
+        self._sin_th[rows] = np.sin(th)
+        self._X = self._X.copy()  # arrays handed out in info stay unchanged
+        self._X[rows] = 0.0
+        self._k[rows] = 0
+        self._done[rows] = False
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed: a sequence must have num_envs = {n} entries, got {len(seeds)}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"DivePlane-v0 vector reset takes only the option 'reset_mask', got {sorted(options)}")
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,) and mask.any()):
+            raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape ({n},) with a True entry")
+        self._begin_episodes(np.flatnonzero(mask), seeds)
+        r_k = self._r.take(self._offsets + self._k)
+        info = self._info(r_k, np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
+        return self._observation(r_k), info
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        a = self._actions(actions)
+        resetting = None
+        if self._done.any():
+            if self.autoreset_mode == AutoresetMode.DISABLED:
+                raise RuntimeError(
+                    f"rows {np.flatnonzero(self._done).tolist()} ended; with autoreset_mode=Disabled call "
+                    "reset(options={'reset_mask': mask}) first"
+                )
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP:  # stepped below (ignored), then reset
+                resetting = np.flatnonzero(self._done)
+                self._k[resetting] = 0
+
+        # The single env's step, for arrays of rows (DivePlaneEnv.step).
+        saturated = (a >= single._SATURATION_THRESHOLD) | (a <= -single._SATURATION_THRESHOLD)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)
+        delta = a * self.max_fin_angle
+        x = self._state
+        w0 = x[0]
+        new = self._rk4(x, delta)
+        w, q, z, th = new
+        U = self._U
+        cos_th, sin_th = np.cos(th), np.sin(th)
+        # Earth-fixed horizontal speed U cos(theta) + w sin(theta), trapezoidal rule (diagnostic).
+        self._X = self._X + 0.5 * self.T * (U * self._cos_th + w0 * self._sin_th + U * cos_th + w * sin_th)
+        self._cos_th, self._sin_th = cos_th, sin_th
+        self._state = new
+        self._k = k1 = self._k + 1
+        r_k = self._r.take(self._offsets + k1)
+        err = z - r_k
+        e = err / self._depth_error_scale
+        reward = -(e * e + self._fin_weight * a * a)
+        finite = np.isfinite(w) & np.isfinite(q) & np.isfinite(z) & np.isfinite(th)
+        terminated = ~finite | (np.abs(th) > self._max_pitch) | (np.abs(err) > self._max_depth_error)
+        if terminated.any():  # charge the remaining steps at the bound's cost: ending early never pays
+            bound = (self._max_depth_error / self._depth_error_scale) ** 2 + self._fin_weight
+            reward = np.where(terminated, np.where(finite, reward, -bound) - bound * (self.n_steps - k1), reward)
+        truncated = ~terminated & (k1 >= self.n_steps)
+        if self.max_episode_steps is not None:
+            truncated |= k1 >= self.max_episode_steps
+        if resetting is not None:  # NextStep: these rows only reset in this step
+            self._begin_episodes(resetting)
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            delta[resetting] = 0.0
+            saturated[resetting] = False
+            r_k = self._r.take(self._offsets + self._k)
+        obs = self._observation(r_k)
+        info = self._info(r_k, delta, saturated, None)
+        done = terminated | truncated
+        if done.any():
+            if self.autoreset_mode == AutoresetMode.SAME_STEP:
+                rows = np.flatnonzero(done)
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for i in rows.tolist():
+                    final_obs[i] = obs[i].copy()
+                final_info = {key: (done if key.startswith("_") else value) for key, value in info.items()}
+                self._begin_episodes(rows)
+                r_k = self._r.take(self._offsets + self._k)
+                obs = self._observation(r_k)
+                delta, saturated = delta.copy(), saturated.copy()  # final_info holds the old arrays
+                delta[rows] = 0.0
+                saturated[rows] = False
+                info = self._info(r_k, delta, saturated, None)
+                info["final_obs"], info["_final_obs"] = final_obs, done
+                info["final_info"], info["_final_info"] = final_info, done
+            else:
+                self._done = done
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ helpers
+    def _rk4(self, x: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """The single env's RK4 (``remus.step_interval``: ``substeps`` steps, delta held) for all rows.
+
+        The vector field is evaluated in the model's documented form ``(wdot, qdot) = C phi``
+        (``remus.FEATURES``, ``dynamics_coefficients``): one (2, 9) x (9, n) product per stage
+        instead of ~30 array operations; ``zdot = w cos(theta) - U sin(theta)``, ``thetadot = q``.
+        Equal to the model's own RK4 to round-off (tests/test_vector_env.py).
+        """
+        n = self.num_envs
+        h = self.T / self.substeps
+        half, sixth = 0.5 * h, h / 6.0
+        phi = np.empty((9, n))
+        phi[8] = delta
+        C = self._C
+        U = C[:, 18] if self._per_row_plants else C[0, 18]
+        if self._per_row_plants:
+            M = np.ascontiguousarray(C[:, :18].T.reshape(2, 9, n))  # (2, 9, n): per-row C
+        else:
+            M = C[0, :18].reshape(2, 9)
+
+        def rates(s: np.ndarray) -> np.ndarray:
+            w, q, th = s[0], s[1], s[3]
+            phi[0], phi[1] = w, q
+            np.multiply(w, np.abs(w), out=phi[2])
+            np.multiply(q, np.abs(q), out=phi[3])
+            np.multiply(q, q, out=phi[4])
+            np.multiply(w, q, out=phi[5])
+            np.cos(th, out=phi[6])
+            np.sin(th, out=phi[7])
+            k = np.empty((4, n))
+            if self._per_row_plants:
+                k[:2] = np.einsum("rkn,kn->rn", M, phi)
+            else:
+                np.matmul(M, phi, out=k[:2])
+            k[2] = w * phi[6] - U * phi[7]
+            k[3] = q
+            return k
+
+        for _ in range(self.substeps):
+            k1 = rates(x)
+            k2 = rates(x + half * k1)
+            k3 = rates(x + half * k2)
+            k4 = rates(x + h * k3)
+            x = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
+        return x
+
+    def _actions(self, actions: Any) -> np.ndarray:
+        n = self.num_envs
+        if type(actions) is np.ndarray and actions.shape == (n, 1) and actions.dtype.kind == "f":
+            a = actions[:, 0].astype(np.float64)
+        else:
+            try:
+                arr = np.asarray(actions, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"actions must be a float array of shape ({n}, 1) in [-1, 1], got {type(actions).__name__}"
+                ) from None
+            if arr.shape not in ((n, 1), (n,)):
+                raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), values in [-1, 1]; got {arr.shape}")
+            a = arr.reshape(n).copy()
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
+        return a
+
+    def _observation(self, r_k: np.ndarray) -> np.ndarray:
+        x = self._state
+        obs = np.empty((self.num_envs, 6), dtype=np.float32)
+        obs[:, :4] = x.T
+        obs[:, 4] = r_k
+        obs[:, 5] = self._U
+        w, q, z, th = x
+        inside = (np.abs(w) < 20.0) & (np.abs(q) < 20.0) & (np.abs(z) < 1e4) & (np.abs(th) < np.pi)  # NaN: False
+        if not inside.all():
+            rows = ~inside
+            obs[rows] = np.clip(np.nan_to_num(obs[rows], nan=0.0), -self._high, self._high)
+        return obs
+
+    def _info(
+        self, r_k: np.ndarray, delta: np.ndarray, saturated: np.ndarray, mask: np.ndarray | None
+    ) -> dict[str, Any]:
+        if not self.return_info:
+            return {}
+        n = self.num_envs
+        w, q, z, th = self._state
+        info = {
+            "time": self._k * self.T,
+            "z": z.copy(),
+            "reference": r_k,
+            "error": z - r_k,
+            "fin_angle": delta,
+            "fin_angle_deg": delta / DEG,
+            "fin_saturated": saturated,
+            "w": w.copy(),
+            "q": q.copy(),
+            "theta": th.copy(),
+            "U": self._U.copy(),
+            "X": self._X,
+        }
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        for key in list(info):
+            info[f"_{key}"] = mask
+        return info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.row_envs:
+            env.close()
