@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from auv_envs.envs.validation import require, scalar_action
 from auv_envs.models.bauv import (
     PLANT_FACTOR_NAMES,
     BAUVParameters,
@@ -175,11 +176,11 @@ class BAUVYawEnv(gym.Env):
             raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        _require(0.0 < max_bias <= math.pi / 2, "max_bias must be in (0, pi/2] rad", max_bias)
-        _require(0.0 <= plant_uncertainty < 1.0, "plant_uncertainty must be in [0, 1)", plant_uncertainty)
-        _require(error_scale > 0.0, "error_scale must be > 0 rad", error_scale)
-        _require(bias_weight >= 0.0, "bias_weight must be >= 0", bias_weight)
-        _require(max_heading_error > 0.0, "max_heading_error must be > 0 rad", max_heading_error)
+        require(0.0 < max_bias <= math.pi / 2, "max_bias must be in (0, pi/2] rad", max_bias)
+        require(0.0 <= plant_uncertainty < 1.0, "plant_uncertainty must be in [0, 1)", plant_uncertainty)
+        require(error_scale > 0.0, "error_scale must be > 0 rad", error_scale)
+        require(bias_weight >= 0.0, "bias_weight must be >= 0", bias_weight)
+        require(max_heading_error > 0.0, "max_heading_error must be > 0 rad", max_heading_error)
         if plant_factors is not None and plant_uncertainty > 0.0:
             raise ValueError("give plant_factors or plant_uncertainty, not both")
         if plant_factors is not None:
@@ -207,7 +208,7 @@ class BAUVYawEnv(gym.Env):
         self.control_limit = self.max_bias  # physical control for action = 1 (generic name)
         self.command = make_command(settings["command"])
         self.duration = float(settings["duration"])
-        _require(
+        require(
             math.isfinite(self.duration) and self.duration >= self.T,
             f"duration must be >= one decision interval T = {self.T} s",
             self.duration,
@@ -298,7 +299,7 @@ class BAUVYawEnv(gym.Env):
         return self._observation(), self._info(0.0, False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = _action_value(action)
+        a = scalar_action(action)
         if a > 1.0 or a < -1.0:
             a = 1.0 if a > 1.0 else -1.0
         # At the stop (float32 rounding of +-1 included): policies clip to the action space
@@ -514,25 +515,3 @@ def step_info(
         "X": X,
         "Y": Y,
     }
-
-
-def _require(ok: bool, message: str, value: object) -> None:
-    if not ok:
-        raise ValueError(f"{message}, got {value!r}")
-
-
-def _action_value(action: Any) -> float:
-    """The scalar normalized action, or ValueError naming the expected shape and range."""
-    if type(action) is np.ndarray and action.shape == (1,):
-        a = float(action[0])
-    else:
-        try:
-            arr = np.asarray(action, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be a float array of shape (1,) in [-1, 1], got {action!r}") from None
-        if arr.shape not in ((1,), ()):
-            raise ValueError(f"action must have shape (1,) (values in [-1, 1]), got shape {arr.shape}")
-        a = float(arr.reshape(-1)[0])
-    if not math.isfinite(a):
-        raise ValueError(f"action must be finite, in [-1, 1], shape (1,); got {a}")
-    return a

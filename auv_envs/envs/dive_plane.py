@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from auv_envs.envs.validation import require, scalar_action
 from auv_envs.models.remus import (
     HYDRODYNAMIC_COEFFICIENTS,
     PARAMETER_SETS,
@@ -226,12 +227,12 @@ class DivePlaneEnv(gym.Env):
             ("max_depth_error", 0.0, MAX_DEPTH_COMMAND),
             ("depth_range", 0.0, MAX_DEPTH_COMMAND),
         ):
-            _require(
+            require(
                 _is_number(s[name]) and low < s[name] <= high, f"{name} must be a number in ({low}, {high}]", s[name]
             )
-        _require(_is_number(s["fin_weight"]) and s["fin_weight"] >= 0.0, "fin_weight must be >= 0", s["fin_weight"])
+        require(_is_number(s["fin_weight"]) and s["fin_weight"] >= 0.0, "fin_weight must be >= 0", s["fin_weight"])
         u = s["plant_uncertainty"]
-        _require(_is_number(u) and 0.0 <= u < 1.0, "plant_uncertainty must be in [0, 1)", u)
+        require(_is_number(u) and 0.0 <= u < 1.0, "plant_uncertainty must be in [0, 1)", u)
         n_perturb = (s["plant_perturbation"] is not None) + (s["plant_factors"] is not None) + (u > 0.0)
         if n_perturb > 1:
             raise ValueError("give at most one of plant_perturbation, plant_factors, plant_uncertainty")
@@ -263,7 +264,7 @@ class DivePlaneEnv(gym.Env):
         self.max_fin_angle = float(s["max_fin_angle"])
         self.control_limit = self.max_fin_angle  # physical control for action = 1 (generic name)
         self.duration = float(s["duration"])
-        _require(
+        require(
             _is_number(self.duration) and math.isfinite(self.duration) and self.duration >= self.T,
             f"duration must be >= one control interval dt = {self.T} s",
             self.duration,
@@ -339,7 +340,7 @@ class DivePlaneEnv(gym.Env):
         return self._observation(), self._info(0.0, False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = _action_value(action)
+        a = scalar_action(action)
         saturated = a >= _SATURATION_THRESHOLD or a <= -_SATURATION_THRESHOLD
         if a > 1.0:
             a = 1.0
@@ -418,11 +419,6 @@ def _is_number(value: object) -> bool:
     return isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
 
 
-def _require(ok: bool, message: str, value: object) -> None:
-    if not ok:
-        raise ValueError(f"{message}, got {value!r}")
-
-
 def _speed_range(speed: Any) -> tuple[float, float]:
     if _is_number(speed):
         lo = hi = float(speed)
@@ -442,7 +438,7 @@ def _depth_command(depth: Any) -> Any:
             raise ValueError(f"depth must be a number [m], 'random', a command or a dict; got {depth!r}")
         return depth
     if _is_number(depth):
-        _require(abs(depth) <= MAX_DEPTH_COMMAND, f"depth must be finite, within +-{MAX_DEPTH_COMMAND} m", depth)
+        require(abs(depth) <= MAX_DEPTH_COMMAND, f"depth must be finite, within +-{MAX_DEPTH_COMMAND} m", depth)
         return float(depth)
     if isinstance(depth, dict):
         return make_command(depth)
@@ -458,20 +454,3 @@ def _initial_state(x0: Any) -> tuple[float, float, float, float]:
     if arr.shape != (4,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"initial_state must be 4 finite numbers (w, q, z, theta), got {x0!r}")
     return tuple(float(v) for v in arr)  # type: ignore[return-value]
-
-
-def _action_value(action: Any) -> float:
-    """The scalar normalized action, or ValueError naming the expected shape and range."""
-    if type(action) is np.ndarray and action.shape == (1,):
-        a = float(action[0])
-    else:
-        try:
-            arr = np.asarray(action, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be a float array of shape (1,) in [-1, 1], got {action!r}") from None
-        if arr.shape not in ((1,), ()):
-            raise ValueError(f"action must have shape (1,) (values in [-1, 1]), got shape {arr.shape}")
-        a = float(arr.reshape(-1)[0])
-    if not math.isfinite(a):
-        raise ValueError(f"action must be finite, in [-1, 1], shape (1,); got {a}")
-    return a

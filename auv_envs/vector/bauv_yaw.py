@@ -34,6 +34,7 @@ from auv_envs.envs.bauv_yaw import (
 )
 from auv_envs.models.bauv import BAUVYawModel, perturb_parameters
 from auv_envs.references import RandomCommand, make_command, reference_output
+from auv_envs.vector.common import reset_request
 
 __all__ = ["BAUVYawVectorEnv", "parse_autoreset_mode"]
 
@@ -298,22 +299,7 @@ class BAUVYawVectorEnv(gym.vector.VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: a sequence must have num_envs = {n} entries, got {len(seeds)}")
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if options:
-            raise ValueError(f"BAUVYaw-v0 vector reset takes only the option 'reset_mask', got {sorted(options)}")
-        if mask is None:
-            mask = np.ones(n, dtype=bool)
-        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,) and mask.any()):
-            raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape ({n},) with a True entry")
+        seeds, mask = reset_request(n, seed, options, "BAUVYaw-v0")
         rows = np.flatnonzero(mask)
         for i in rows.tolist():
             if seeds[i] is not None:

@@ -25,6 +25,7 @@ from auv_envs.envs import dive_plane as single
 from auv_envs.envs.dive_plane import DivePlaneEnv
 from auv_envs.models.remus import FEATURES, N_COEFFICIENTS
 from auv_envs.vector.bauv_yaw import parse_autoreset_mode
+from auv_envs.vector.common import reset_request
 
 __all__ = ["DivePlaneVectorEnv"]
 
@@ -142,22 +143,7 @@ class DivePlaneVectorEnv(gym.vector.VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: a sequence must have num_envs = {n} entries, got {len(seeds)}")
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if options:
-            raise ValueError(f"DivePlane-v0 vector reset takes only the option 'reset_mask', got {sorted(options)}")
-        if mask is None:
-            mask = np.ones(n, dtype=bool)
-        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,) and mask.any()):
-            raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape ({n},) with a True entry")
+        seeds, mask = reset_request(n, seed, options, "DivePlane-v0")
         self._begin_episodes(np.flatnonzero(mask), seeds)
         r_k = self._r.take(self._offsets + self._k)
         info = self._info(r_k, np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
