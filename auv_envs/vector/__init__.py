@@ -8,7 +8,8 @@
 See docs/vector.md.
 """
 
-from auv_envs.vector.bauv_yaw import BAUVYawVectorEnv, parse_autoreset_mode
+from auv_envs.vector.bauv_yaw import BAUVYawVectorEnv
+from auv_envs.vector.common import parse_autoreset_mode
 from auv_envs.vector.dive_plane import DivePlaneVectorEnv
 
 __all__ = ["BAUVYawVectorEnv", "DivePlaneVectorEnv", "parse_autoreset_mode"]

@@ -17,7 +17,6 @@ from collections.abc import Sequence
 from types import SimpleNamespace
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -34,23 +33,12 @@ from auv_envs.envs.bauv_yaw import (
 )
 from auv_envs.models.bauv import BAUVYawModel, perturb_parameters
 from auv_envs.references import RandomCommand, make_command, reference_output
-from auv_envs.vector.common import reset_request
+from auv_envs.vector.common import NativeVectorEnv, parse_autoreset_mode, reset_request
 
 __all__ = ["BAUVYawVectorEnv", "parse_autoreset_mode"]
 
 
-def parse_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
-    """An :class:`AutoresetMode` from itself, its value (``"NextStep"``) or name (``"next_step"``)."""
-    if isinstance(mode, AutoresetMode):
-        return mode
-    for m in AutoresetMode:
-        if mode in (m.value, m.name, m.name.lower()):
-            return m
-    valid = [m.value for m in AutoresetMode]
-    raise ValueError(f"autoreset_mode must be an AutoresetMode or one of {valid}, got {mode!r}")
-
-
-class BAUVYawVectorEnv(gym.vector.VectorEnv):
+class BAUVYawVectorEnv(NativeVectorEnv):
     """``num_envs`` independent ``BAUVYaw-v0`` environments stepped as one batch.
 
     Created by ``gym.make_vec("BAUVYaw-v0", num_envs=N, **kwargs)`` (the registered
@@ -121,24 +109,7 @@ class BAUVYawVectorEnv(gym.vector.VectorEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        n = self.num_envs = int(num_envs)
-        if render_mode is not None:
-            raise ValueError(
-                "BAUVYawVectorEnv does not render; use render_mode=None, or "
-                "gym.make_vec(..., vectorization_mode='sync', render_mode=...) for frames"
-            )
-        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
-        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool) or int(max_episode_steps) != max_episode_steps or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        if not isinstance(return_info, bool | np.bool_):
-            raise TypeError(f"return_info must be a bool, got {return_info!r}")
-        self.return_info = bool(return_info)
+        n = self._configure(num_envs, autoreset_mode, max_episode_steps, return_info, render_mode)
         if not isinstance(track_position, bool | np.bool_):
             raise TypeError(f"track_position must be a bool, got {track_position!r}")
         self.track_position = bool(track_position)
@@ -414,24 +385,6 @@ class BAUVYawVectorEnv(gym.vector.VectorEnv):
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ helpers
-    def _actions(self, actions: Any) -> np.ndarray:
-        n = self.num_envs
-        if type(actions) is np.ndarray and actions.shape == (n, 1) and actions.dtype.kind == "f":
-            a = actions[:, 0].astype(np.float64)
-        else:
-            try:
-                arr = np.asarray(actions, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"actions must be a float array of shape ({n}, 1) in [-1, 1], got {type(actions).__name__}"
-                ) from None
-            if arr.shape not in ((n, 1), (n,)):
-                raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), values in [-1, 1]; got {arr.shape}")
-            a = arr.reshape(n).copy()
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
-        return a
 
     def _observation(self, r_k: np.ndarray, ym_k: np.ndarray, finite: bool) -> np.ndarray:
         z = self._z

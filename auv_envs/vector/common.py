@@ -5,9 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
-__all__ = ["reset_request"]
+__all__ = ["NativeVectorEnv", "parse_autoreset_mode", "reset_request"]
 
 
 def reset_request(
@@ -37,3 +39,66 @@ def reset_request(
     elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,) and mask.any()):
         raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape ({n},) with a True entry")
     return seeds, mask
+
+
+def parse_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """An :class:`AutoresetMode` from itself, its value (``"NextStep"``) or name (``"next_step"``)."""
+    if isinstance(mode, AutoresetMode):
+        return mode
+    for m in AutoresetMode:
+        if mode in (m.value, m.name, m.name.lower()):
+            return m
+    valid = [m.value for m in AutoresetMode]
+    raise ValueError(f"autoreset_mode must be an AutoresetMode or one of {valid}, got {mode!r}")
+
+
+class NativeVectorEnv(gym.vector.VectorEnv):
+    """Shared settings, action checks of the native vector environments (one NumPy step for all rows)."""
+
+    def _configure(
+        self,
+        num_envs: int,
+        autoreset_mode: AutoresetMode | str,
+        max_episode_steps: int | None,
+        return_info: bool,
+        render_mode: str | None,
+    ) -> int:
+        """Validate and store the settings every native vector env has; returns ``num_envs``."""
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        n = self.num_envs = int(num_envs)
+        if render_mode is not None:
+            raise ValueError(
+                f"{type(self).__name__} does not render; use render_mode=None, or "
+                "gym.make_vec(..., vectorization_mode='sync', render_mode=...) for frames"
+            )
+        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or int(max_episode_steps) != max_episode_steps or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        if not isinstance(return_info, bool | np.bool_):
+            raise TypeError(f"return_info must be a bool, got {return_info!r}")
+        self.return_info = bool(return_info)
+        return n
+
+    def _actions(self, actions: Any) -> np.ndarray:
+        n = self.num_envs
+        if type(actions) is np.ndarray and actions.shape == (n, 1) and actions.dtype.kind == "f":
+            a = actions[:, 0].astype(np.float64)
+        else:
+            try:
+                arr = np.asarray(actions, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"actions must be a float array of shape ({n}, 1) in [-1, 1], got {type(actions).__name__}"
+                ) from None
+            if arr.shape not in ((n, 1), (n,)):
+                raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), values in [-1, 1]; got {arr.shape}")
+            a = arr.reshape(n).copy()
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
+        return a

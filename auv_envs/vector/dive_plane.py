@@ -16,7 +16,6 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
@@ -24,15 +23,14 @@ from gymnasium.vector.utils import batch_space
 from auv_envs.envs import dive_plane as single
 from auv_envs.envs.dive_plane import DivePlaneEnv
 from auv_envs.models.remus import FEATURES, N_COEFFICIENTS
-from auv_envs.vector.bauv_yaw import parse_autoreset_mode
-from auv_envs.vector.common import reset_request
+from auv_envs.vector.common import NativeVectorEnv, reset_request
 
 __all__ = ["DivePlaneVectorEnv"]
 
 DEG = math.pi / 180.0
 
 
-class DivePlaneVectorEnv(gym.vector.VectorEnv):
+class DivePlaneVectorEnv(NativeVectorEnv):
     """``num_envs`` independent ``DivePlane-v0`` environments stepped as one batch.
 
     Created by ``gym.make_vec("DivePlane-v0", num_envs=N, **kwargs)`` or directly. Every
@@ -60,24 +58,7 @@ class DivePlaneVectorEnv(gym.vector.VectorEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        n = self.num_envs = int(num_envs)
-        if render_mode is not None:
-            raise ValueError(
-                "DivePlaneVectorEnv does not render; use render_mode=None, or "
-                "gym.make_vec(..., vectorization_mode='sync', render_mode=...) for frames"
-            )
-        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
-        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool) or int(max_episode_steps) != max_episode_steps or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        if not isinstance(return_info, bool | np.bool_):
-            raise TypeError(f"return_info must be a bool, got {return_info!r}")
-        self.return_info = bool(return_info)
+        n = self._configure(num_envs, autoreset_mode, max_episode_steps, return_info, render_mode)
 
         self.row_envs = [DivePlaneEnv(**env_kwargs) for _ in range(n)]  # validates the settings
         base = self.single_env = self.row_envs[0]
@@ -266,25 +247,6 @@ class DivePlaneVectorEnv(gym.vector.VectorEnv):
             k4 = rates(x + h * k3)
             x = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
         return x
-
-    def _actions(self, actions: Any) -> np.ndarray:
-        n = self.num_envs
-        if type(actions) is np.ndarray and actions.shape == (n, 1) and actions.dtype.kind == "f":
-            a = actions[:, 0].astype(np.float64)
-        else:
-            try:
-                arr = np.asarray(actions, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"actions must be a float array of shape ({n}, 1) in [-1, 1], got {type(actions).__name__}"
-                ) from None
-            if arr.shape not in ((n, 1), (n,)):
-                raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), values in [-1, 1]; got {arr.shape}")
-            a = arr.reshape(n).copy()
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
-        return a
 
     def _observation(self, r_k: np.ndarray) -> np.ndarray:
         x = self._state
