@@ -18,8 +18,11 @@ import numpy as np
 import scipy.signal
 
 from auv_envs.models.bauv import SampledDataModel
+from baselines.base import Policy
 
 __all__ = [
+    "AdaptivePolicy",
+    "DirectMRAC",
     "STATE_FIELDS",
     "OUTPUT_FIELDS",
     "History",
@@ -260,3 +263,67 @@ class History:
 
     def __len__(self) -> int:
         return len(next(iter(self._rows.values()))) if self._rows else 0
+
+
+class AdaptivePolicy(Policy):
+    """What the three adaptive controllers share: the observation check, the initial-estimate
+    uncertainty ``u``, the per-step :attr:`history` and the saturation count."""
+
+    #: Observation fields the controller reads (``env.unwrapped.observation_fields``).
+    required_fields: tuple[str, ...] = ()
+
+    def __init__(self, env: Any, uncertainty: float, record_history: bool) -> None:
+        super().__init__(env)
+        check_fields(self.env, self.required_fields, self.name)
+        self.uncertainty = check_uncertainty(uncertainty)
+        self.max_bias = float(self.env.max_bias)
+        self._history = History(bool(record_history))
+        self.diagnostics = {"saturation_events": 0}
+
+    @property
+    def history(self) -> dict[str, np.ndarray]:
+        """Per-step records ``{key: (steps, n, ...)}`` (see the controller's module docstring)."""
+        return self._history.as_arrays()
+
+    def reset(self) -> None:
+        super().reset()
+        self._history.clear()
+
+    def _count_saturation(self, saturated: np.ndarray) -> None:
+        count = np.count_nonzero(saturated)
+        if count:
+            self.diagnostics["saturation_events"] += count
+
+
+class DirectMRAC(AdaptivePolicy):
+    """The direct MRAC laws of ch. 4 and 5: k_p from the nominal model, rho* = k_p (4.20),
+    the normalized-gradient gains Gamma = c (2 / k_p°) I and gamma of (4.25)/(5.22)."""
+
+    def __init__(
+        self,
+        env: Any,
+        uncertainty: float,
+        gain_fraction: float,
+        kp_bound: float,
+        rho_gain: float,
+        record_history: bool,
+    ) -> None:
+        super().__init__(env, uncertainty, record_history)
+        self.gain_fraction = check_positive(gain_fraction, "gain_fraction", 1.0)
+        self.kp_bound = check_positive(kp_bound, "kp_bound")
+        self.rho_gain = check_positive(rho_gain, "rho_gain", 2.0)
+        sd = nominal_sampled_data(self.env)
+        self.kp = sd.gain
+        if self.kp_bound < abs(self.kp):
+            raise ValueError(f"kp_bound must be >= |k_p| = {abs(self.kp):.6g} of the nominal model (A.3)")
+        #: Ideal parameters from the nominal model, in the thesis's ordering.
+        self.theta_star = self.ideal_parameters(sd)
+        #: rho* = k_p (4.20).
+        self.rho_star = self.kp
+        self.sign_kp = float(np.sign(self.kp))
+        #: Gamma = gain * I.
+        self.gain = self.gain_fraction * (2.0 / self.kp_bound)
+
+    def ideal_parameters(self, sd: SampledDataModel) -> np.ndarray:
+        """theta* by model matching on the nominal sampled-data model."""
+        raise NotImplementedError

@@ -41,16 +41,14 @@ import numpy as np
 
 from baselines.adaptive_common import (
     OUTPUT_FIELDS,
-    History,
-    check_fields,
+    AdaptivePolicy,
     check_positive,
     check_stable_roots,
-    check_uncertainty,
     identifier_parameters,
     nominal_sampled_data,
     rowdot,
 )
-from baselines.base import ControllerState, Policy
+from baselines.base import ControllerState
 
 __all__ = ["CompensatorSolver", "IndirectAdaptive", "compensator_matrix", "solve_compensator"]
 
@@ -137,7 +135,7 @@ def solve_compensator(
     return CompensatorSolver(f, condition_limit).solve(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
 
 
-class IndirectAdaptive(Policy):
+class IndirectAdaptive(AdaptivePolicy):
     """Indirect adaptive servoregulator (ch. 6); design keywords below, SI units / radians.
 
     Args:
@@ -151,6 +149,7 @@ class IndirectAdaptive(Policy):
         record_history: keep :attr:`history`.
     """
 
+    required_fields = OUTPUT_FIELDS
     name = "indirect-adaptive"
     #: Environment keywords this policy needs (read by baselines.evaluate when it builds the env).
     env_kwargs = {"observation": "output"}
@@ -167,9 +166,8 @@ class IndirectAdaptive(Policy):
         condition_limit: float = 1e8,
         record_history: bool = True,
     ) -> None:
-        super().__init__(env)
-        check_fields(self.env, OUTPUT_FIELDS, self.name)
-        self.uncertainty = check_uncertainty(uncertainty)
+        super().__init__(env, uncertainty, record_history)
+        self.diagnostics.update(fallback_events=0, max_condition=0.0)
         self.adaptation_gain = check_positive(adaptation_gain, "adaptation_gain", 2.0)
         self.k0 = check_positive(k0, "k0")
         self.condition_limit = check_positive(condition_limit, "condition_limit")
@@ -180,7 +178,6 @@ class IndirectAdaptive(Policy):
         #: Ideal identifier parameters (b0, b1, b2, lambda0 - a0, lambda1 - a1, lambda2 - a2, d*)
         #: of the nominal model, (6.8)-(6.10).
         self.theta_star = identifier_parameters(nominal_sampled_data(self.env), self.lambdas)
-        self.max_bias = float(self.env.max_bias)
         self._theta0 = (1.0 - self.uncertainty) * self.theta_star
         self._solver = CompensatorSolver(self.f_star, self.condition_limit)
         x0, cond0, ok0 = self._solver.solve(*self._model(self._theta0[None]))
@@ -193,17 +190,6 @@ class IndirectAdaptive(Policy):
         #: Stabilizer (c0, c1, d0, ..., d4) for the nominal model, for reference.
         self.controller_star = solve_compensator(*self._model(self.theta_star[None]), self.f_star, np.inf)[0][0]
         self._filter_matrices()
-        self._history = History(bool(record_history))
-        self.diagnostics = {"fallback_events": 0, "saturation_events": 0, "max_condition": 0.0}
-
-    @property
-    def history(self) -> dict[str, np.ndarray]:
-        """Per-step records ``{key: (steps, n, ...)}`` (see the module docstring)."""
-        return self._history.as_arrays()
-
-    def reset(self) -> None:
-        super().reset()
-        self._history.clear()
 
     def _model(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated ``(a (n, 3), b (n, 3))`` from identifier estimates: ``a_i = lambda_i - theta_{3+i}``."""
@@ -279,9 +265,7 @@ class IndirectAdaptive(Policy):
         failures = np.count_nonzero(fallback)
         if failures:
             self.diagnostics["fallback_events"] += failures
-        count = np.count_nonzero(saturated)
-        if count:
-            self.diagnostics["saturation_events"] += count
+        self._count_saturation(saturated)
         accepted_max = float(condition.max() if not failures else np.max(np.where(ok, condition, 0.0)))
         if accepted_max > self.diagnostics["max_condition"]:
             self.diagnostics["max_condition"] = accepted_max

@@ -26,23 +26,20 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from auv_envs.models.bauv import SampledDataModel
 from baselines.adaptive_common import (
     OUTPUT_FIELDS,
-    History,
-    check_fields,
-    check_positive,
-    check_uncertainty,
+    DirectMRAC,
     mrac_gradient_step,
-    nominal_sampled_data,
     output_feedback_matching,
     rowdot,
 )
-from baselines.base import ControllerState, Policy
+from baselines.base import ControllerState
 
 __all__ = ["MRACOutput"]
 
 
-class MRACOutput(Policy):
+class MRACOutput(DirectMRAC):
     """Output-feedback MRAC (ch. 5); design keywords below, SI units / radians.
 
     Args:
@@ -53,6 +50,7 @@ class MRACOutput(Policy):
         record_history: keep :attr:`history`.
     """
 
+    required_fields = OUTPUT_FIELDS
     name = "mrac-output"
     #: Environment keywords this policy needs (read by baselines.evaluate when it builds the env).
     env_kwargs = {"observation": "output"}
@@ -66,35 +64,11 @@ class MRACOutput(Policy):
         rho_gain: float = 0.002,
         record_history: bool = True,
     ) -> None:
-        super().__init__(env)
-        check_fields(self.env, OUTPUT_FIELDS, self.name)
-        self.uncertainty = check_uncertainty(uncertainty)
-        self.gain_fraction = check_positive(gain_fraction, "gain_fraction", 1.0)
-        self.kp_bound = check_positive(kp_bound, "kp_bound")
-        self.rho_gain = check_positive(rho_gain, "rho_gain", 2.0)
-        sd = nominal_sampled_data(self.env)
-        self.kp = sd.gain
-        if self.kp_bound < abs(self.kp):
-            raise ValueError(f"kp_bound must be >= |k_p| = {abs(self.kp):.6g} of the nominal model (A.3)")
-        #: Ideal parameters (theta1* (2), theta2* (3), theta3*, theta4*) from the nominal model.
-        self.theta_star = output_feedback_matching(sd)
-        #: rho* = k_p.
-        self.rho_star = self.kp
-        self.sign_kp = float(np.sign(self.kp))
-        #: Gamma = gain * I_7.
-        self.gain = self.gain_fraction * (2.0 / self.kp_bound)
-        self.max_bias = float(self.env.max_bias)
-        self._history = History(bool(record_history))
-        self.diagnostics = {"saturation_events": 0}
+        super().__init__(env, uncertainty, gain_fraction, kp_bound, rho_gain, record_history)
 
-    @property
-    def history(self) -> dict[str, np.ndarray]:
-        """Per-step records ``{key: (steps, n, ...)}`` (see the module docstring)."""
-        return self._history.as_arrays()
-
-    def reset(self) -> None:
-        super().reset()
-        self._history.clear()
+    def ideal_parameters(self, sd: SampledDataModel) -> np.ndarray:
+        """(theta1* (2), theta2* (3), theta3*, theta4*) by model matching, (5.9)-(5.13)."""
+        return output_feedback_matching(sd)
 
     def initial_state(self, n: int) -> ControllerState:
         scale = 1.0 - self.uncertainty
@@ -140,9 +114,7 @@ class MRACOutput(Policy):
                 saturated=saturated,
                 step=state["step"],
             )
-        count = np.count_nonzero(saturated)
-        if count:
-            self.diagnostics["saturation_events"] += count
+        self._count_saturation(saturated)
         state["theta"], state["rho"] = theta_next, rho_next
         state["omega_prev"], state["beta_prev"] = omega, applied
         state["step"] = state["step"] + 1.0

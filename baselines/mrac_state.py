@@ -26,23 +26,20 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from auv_envs.models.bauv import SampledDataModel
 from baselines.adaptive_common import (
     STATE_FIELDS,
-    History,
-    check_fields,
-    check_positive,
-    check_uncertainty,
+    DirectMRAC,
     mrac_gradient_step,
-    nominal_sampled_data,
     rowdot,
     state_feedback_matching,
 )
-from baselines.base import ControllerState, Policy
+from baselines.base import ControllerState
 
 __all__ = ["MRACState"]
 
 
-class MRACState(Policy):
+class MRACState(DirectMRAC):
     """State-feedback MRAC (ch. 4); design keywords below, all in SI units / radians.
 
     Args:
@@ -53,6 +50,7 @@ class MRACState(Policy):
         record_history: keep :attr:`history` (turn off for long batched Monte Carlo runs).
     """
 
+    required_fields = STATE_FIELDS
     name = "mrac-state"
 
     def __init__(
@@ -64,36 +62,12 @@ class MRACState(Policy):
         rho_gain: float = 1.0,
         record_history: bool = True,
     ) -> None:
-        super().__init__(env)
-        check_fields(self.env, STATE_FIELDS, self.name)
-        self.uncertainty = check_uncertainty(uncertainty)
-        self.gain_fraction = check_positive(gain_fraction, "gain_fraction", 1.0)
-        self.kp_bound = check_positive(kp_bound, "kp_bound")
-        self.rho_gain = check_positive(rho_gain, "rho_gain", 2.0)
-        sd = nominal_sampled_data(self.env)
-        self.kp = sd.gain
-        if self.kp_bound < abs(self.kp):
-            raise ValueError(f"kp_bound must be >= |k_p| = {abs(self.kp):.6g} of the nominal model (A.3)")
+        super().__init__(env, uncertainty, gain_fraction, kp_bound, rho_gain, record_history)
+
+    def ideal_parameters(self, sd: SampledDataModel) -> np.ndarray:
+        """(theta1* (3), theta2*, theta3*) by model matching, (4.12)-(4.16)."""
         theta1, theta2, theta3 = state_feedback_matching(sd)
-        #: Ideal parameters (theta1* (3), theta2*, theta3*) from the nominal model, (4.12)-(4.16).
-        self.theta_star = np.concatenate([theta1, [theta2, theta3]])
-        #: rho* = k_p (4.20).
-        self.rho_star = self.kp
-        self.sign_kp = float(np.sign(self.kp))
-        #: Gamma = gain * I_5.
-        self.gain = self.gain_fraction * (2.0 / self.kp_bound)
-        self.max_bias = float(self.env.max_bias)
-        self._history = History(bool(record_history))
-        self.diagnostics = {"saturation_events": 0}
-
-    @property
-    def history(self) -> dict[str, np.ndarray]:
-        """Per-step records ``{key: (steps, n, ...)}`` (see the module docstring)."""
-        return self._history.as_arrays()
-
-    def reset(self) -> None:
-        super().reset()
-        self._history.clear()
+        return np.concatenate([theta1, [theta2, theta3]])
 
     def initial_state(self, n: int) -> ControllerState:
         scale = 1.0 - self.uncertainty
@@ -131,9 +105,7 @@ class MRACState(Policy):
                 saturated=saturated,
                 step=state["step"],
             )
-        count = np.count_nonzero(saturated)
-        if count:
-            self.diagnostics["saturation_events"] += count
+        self._count_saturation(saturated)
         state["theta"], state["rho"] = theta_next, rho_next
         state["w_prev"], state["beta_prev"] = w, applied
         state["step"] = state["step"] + 1.0
