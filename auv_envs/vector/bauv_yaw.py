@@ -283,16 +283,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
-        resetting = None
-        if self._done.any():
-            if self.autoreset_mode == AutoresetMode.DISABLED:
-                raise RuntimeError(
-                    f"rows {np.flatnonzero(self._done).tolist()} ended; with autoreset_mode=Disabled call "
-                    "reset(options={'reset_mask': mask}) first"
-                )
-            if self.autoreset_mode == AutoresetMode.NEXT_STEP:  # stepped below (ignored), then reset
-                resetting = np.flatnonzero(self._done)
-                self._k[resetting] = 0
+        resetting = self._rows_to_restart()
 
         a = np.minimum(np.maximum(a, -1.0), 1.0)
         saturated = np.abs(a) >= SATURATION_THRESHOLD  # the single env's rule: the bias at its stop

@@ -102,3 +102,20 @@ class NativeVectorEnv(gym.vector.VectorEnv):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
         return a
+
+    def _rows_to_restart(self) -> np.ndarray | None:
+        """Rows that ended at the previous step and restart in this one (NextStep autoreset:
+        their step is computed, then ignored, and they are reset); ``None`` if there are none.
+        Needs ``self._done`` (bool per row) and ``self._k`` (step counter per row)."""
+        if not self._done.any():
+            return None
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            raise RuntimeError(
+                f"rows {np.flatnonzero(self._done).tolist()} ended; with autoreset_mode=Disabled call "
+                "reset(options={'reset_mask': mask}) first"
+            )
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            rows = np.flatnonzero(self._done)
+            self._k[rows] = 0
+            return rows
+        return None

@@ -132,16 +132,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
-        resetting = None
-        if self._done.any():
-            if self.autoreset_mode == AutoresetMode.DISABLED:
-                raise RuntimeError(
-                    f"rows {np.flatnonzero(self._done).tolist()} ended; with autoreset_mode=Disabled call "
-                    "reset(options={'reset_mask': mask}) first"
-                )
-            if self.autoreset_mode == AutoresetMode.NEXT_STEP:  # stepped below (ignored), then reset
-                resetting = np.flatnonzero(self._done)
-                self._k[resetting] = 0
+        resetting = self._rows_to_restart()
 
         # The single env's step, for arrays of rows (DivePlaneEnv.step).
         saturated = (a >= single._SATURATION_THRESHOLD) | (a <= -single._SATURATION_THRESHOLD)
