@@ -1,0 +1,146 @@
+"""Learned agents (stable-baselines3) with the shared policy interface of :mod:`baselines`.
+
+``agents.load(path)`` returns a :class:`agents.policy.LearnedPolicy`: ``predict``/``reset``
+with the baselines' batching and ``episode_start`` semantics, including the feature map
+(frame stack, error integral) and the normalization statistics that training used, so the
+evaluation script treats a trained agent exactly as a baseline.
+
+## Saved format
+``train.py`` writes every model as a pair (final model, best model, each checkpoint):
+
+* ``NAME.zip``: the stable-baselines3 model (``model.save``), loaded on CPU;
+* ``NAME.json``: the metadata (``"format": "auv-envs-agent/1"``):
+
+  ==================  ==================================================================
+  ``algo``            ``"ppo"``, ``"sac"`` or ``"td3"`` (:data:`ALGORITHMS`)
+  ``env_id``          the env the agent was trained in, e.g. ``"BAUVYaw-v0"``
+  ``env_kwargs``      the training env's keyword arguments (JSON values)
+  ``control_limit``   the training env's physical control for action 1 (rad)
+  ``features``        the :class:`agents.features.FeatureMap` fields
+  ``normalization``   ``null`` or VecNormalize's frozen statistics: ``norm_obs`` (whether
+                      the features were normalized), ``mean``, ``var``, ``count``,
+                      ``epsilon``, ``clip_obs``, and the return statistics (for resuming)
+  ``num_timesteps``   env steps trained; ``seed``, ``hyperparams``, ``command``, ``versions``
+  ==================  ==================================================================
+
+The returned policy also carries ``env_id`` and ``env_kwargs`` (the training keywords an
+evaluation env must share, :data:`INTERFACE_KEYS`; the evaluation script passes them to its
+scenario envs) and ``metadata``.
+
+``load(path)`` accepts ``NAME.zip``, ``NAME`` or a run directory (its ``model.zip``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from agents.features import FeatureMap, FeatureWrapper, default_feature_map
+from agents.policy import LearnedPolicy
+
+__all__ = [
+    "ALGORITHMS",
+    "FORMAT",
+    "INTERFACE_KEYS",
+    "FeatureMap",
+    "FeatureWrapper",
+    "LearnedPolicy",
+    "algorithm_class",
+    "default_feature_map",
+    "load",
+    "make_env",
+    "metadata_path",
+    "read_metadata",
+]
+
+FORMAT = "auv-envs-agent/1"
+#: Training env keywords an evaluation env must share (they change the observation or the
+#: decision interval); ``LearnedPolicy.env_kwargs`` lists them for the evaluation script.
+INTERFACE_KEYS = ("observation", "cycles_per_decision", "fin_frequency", "dt")
+#: Algorithms of train.py: name -> stable-baselines3 class name.
+ALGORITHMS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
+
+
+def algorithm_class(algo: str) -> type:
+    """The stable-baselines3 class of ``algo`` (ValueError listing the valid names)."""
+    if algo not in ALGORITHMS:
+        raise ValueError(
+            f"unknown algorithm {algo!r}; valid: {sorted(ALGORITHMS)} "
+            "(output feedback uses frame stacking with these, not recurrent PPO)"
+        )
+    import stable_baselines3
+
+    return getattr(stable_baselines3, ALGORITHMS[algo])
+
+
+def _model_path(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        p = p / "model.zip"
+    elif p.suffix != ".zip":
+        p = p.with_suffix(".zip")
+    if not p.is_file():
+        raise FileNotFoundError(f"no trained model at {p} (give NAME.zip, NAME or a run directory)")
+    return p
+
+
+def metadata_path(model_path: str | Path) -> Path:
+    """Where the metadata of ``NAME.zip`` lives: ``NAME.json`` beside it."""
+    return Path(model_path).with_suffix(".json")
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The metadata dict of a saved agent (see the module docstring)."""
+    meta_file = metadata_path(_model_path(path))
+    if not meta_file.is_file():
+        raise FileNotFoundError(f"agent metadata {meta_file} is missing (train.py writes it next to the model)")
+    meta = json.loads(meta_file.read_text())
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{meta_file}: unknown agent format {meta.get('format')!r}, expected {FORMAT!r}")
+    return meta
+
+
+def make_env(env_id: str, **env_kwargs: Any) -> gym.Env:
+    """``gym.make`` for the project's envs, with a clear error for an unknown id."""
+    import auv_envs  # noqa: F401  (registers the envs)
+
+    if env_id not in gym.registry:
+        valid = sorted(k for k, spec in gym.registry.items() if str(spec.entry_point).startswith("auv_envs"))
+        raise ValueError(f"unknown environment {env_id!r}; valid: {valid}")
+    return gym.make(env_id, **env_kwargs)
+
+
+def load(path: str | Path, env: gym.Env | None = None, *, label: str | None = None) -> LearnedPolicy:
+    """The trained agent at ``path`` as a policy for ``env``.
+
+    ``env=None`` builds the training env from the metadata (``env_id``, ``env_kwargs``):
+    enough for the policy's observation/action spaces. Pass the evaluation env (e.g. a thesis
+    scenario) to check that it matches the agent's observation mode and decision interval;
+    a different control limit is compensated (see :mod:`agents.policy`).
+    """
+    model_file = _model_path(path)
+    meta = read_metadata(model_file)
+    cls = algorithm_class(meta["algo"])
+    if env is None:
+        env = make_env(meta["env_id"], **meta.get("env_kwargs", {}))
+    if env.unwrapped.spec is not None and env.unwrapped.spec.id != meta["env_id"]:
+        raise ValueError(f"the agent was trained on {meta['env_id']}, got a {env.unwrapped.spec.id} env")
+    model = cls.load(str(model_file), device="cpu")
+    policy = LearnedPolicy(
+        env,
+        model,
+        FeatureMap.from_dict(meta["features"]),
+        normalization=meta.get("normalization"),
+        control_limit=meta.get("control_limit"),
+        label=label or model_file.stem,
+    )
+    trained = dict(meta.get("env_kwargs", {}))
+    policy.env_id = meta["env_id"]
+    policy.env_kwargs = {k: trained[k] for k in INTERFACE_KEYS if k in trained}
+    if policy.feature_map.observation_mode:
+        policy.env_kwargs["observation"] = policy.feature_map.observation_mode
+    policy.metadata = meta
+    return policy

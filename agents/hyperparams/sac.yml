@@ -1,0 +1,32 @@
+# SAC hyperparameters per env id, in the rl-baselines3-zoo layout (see agents/hyperparams.py).
+BAUVYaw-v0:
+  n_envs: 1
+  n_timesteps: !!float 1.5e5
+  policy: 'MlpPolicy'
+  normalize: false
+  learning_rate: !!float 3e-4
+  buffer_size: 200000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.99
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: 'auto'
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+DivePlane-v0:
+  n_envs: 1
+  n_timesteps: !!float 1.5e5
+  policy: 'MlpPolicy'
+  normalize: false
+  learning_rate: !!float 3e-4
+  buffer_size: 200000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.995
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: 'auto'
+  policy_kwargs: "dict(net_arch=[64, 64])"

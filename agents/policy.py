@@ -1,0 +1,94 @@
+"""A trained stable-baselines3 model as a :class:`baselines.base.Policy`.
+
+The policy replays, per batch row, exactly what training put between the environment and
+the network: the :class:`agents.features.FeatureMap` (with its memory), then the frozen
+observation normalization of ``VecNormalize`` if training used it, then the network's
+deterministic action. If the evaluation env's physical control limit differs from the
+training env's, the normalized action is rescaled so that the *physical* control is the one
+the network meant (``a_eval = a_train * limit_train / limit_eval``, then clipped).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.features import FeatureMap
+from baselines.base import ControllerState, Policy
+
+__all__ = ["LearnedPolicy"]
+
+
+class LearnedPolicy(Policy):
+    """A learned agent with the baselines' interface (``predict``, ``reset``, batching)."""
+
+    name = "agent"
+
+    def __init__(
+        self,
+        env: gym.Env,
+        model: Any,
+        feature_map: FeatureMap,
+        normalization: dict[str, Any] | None = None,
+        control_limit: float | None = None,
+        label: str = "agent",
+    ) -> None:
+        super().__init__(env)
+        expected = (feature_map.obs_dim,)
+        if tuple(self.observation_space.shape) != expected:
+            raise ValueError(
+                f"the agent was trained on observations of shape {expected}, the env gives "
+                f"{self.observation_space.shape} (observation mode {getattr(self.env, 'observation_mode', '?')!r})"
+            )
+        if tuple(self.action_space.shape) != (feature_map.act_dim,):
+            raise ValueError(f"the agent acts in shape ({feature_map.act_dim},), the env in {self.action_space.shape}")
+        env_T = getattr(self.env, "T", None)
+        if env_T is not None and not np.isclose(float(env_T), feature_map.T, rtol=1e-9):
+            raise ValueError(
+                f"the agent was trained with decision interval T = {feature_map.T} s, the env has {env_T} s"
+            )
+        self.model = model
+        self.feature_map = feature_map
+        self.label = label
+        #: Set by :func:`agents.load`: the training env id and the keywords an evaluation env needs.
+        self.env_id: str | None = getattr(getattr(self.env, "spec", None), "id", None)
+        self.env_kwargs: dict[str, Any] = {}
+        self.metadata: dict[str, Any] = {}
+        env_limit = getattr(self.env, "control_limit", None)
+        self.action_scale = 1.0
+        if control_limit is not None and env_limit is not None:
+            self.action_scale = float(control_limit) / float(env_limit)
+        if normalization is not None and not normalization.get("norm_obs", True):
+            normalization = None  # VecNormalize scaled only the rewards: the observations pass unchanged
+        self.normalization = normalization
+        if normalization is not None:
+            self._mean = np.asarray(normalization["mean"], dtype=np.float64)
+            self._std = np.sqrt(np.asarray(normalization["var"], dtype=np.float64) + float(normalization["epsilon"]))
+            self._clip_obs = float(normalization["clip_obs"])
+            if self._mean.shape != (feature_map.dim,):
+                raise ValueError(f"normalization statistics have shape {self._mean.shape}, features {feature_map.dim}")
+
+    def initial_state(self, n: int) -> ControllerState:
+        return self.feature_map.initial_state(n)
+
+    def network_input(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        """The network's input for raw observations ``(n, obs_dim)`` (updates the feature memory)."""
+        features = self.feature_map.features(observation, state)
+        if self.normalization is None:
+            return features
+        # The same arithmetic as VecNormalize.normalize_obs (float64 statistics).
+        return np.clip((features - self._mean) / self._std, -self._clip_obs, self._clip_obs)
+
+    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        actions, _ = self.model.predict(self.network_input(observation, state), deterministic=True)
+        actions = np.asarray(actions, dtype=np.float64).reshape(len(observation), -1)
+        # The env applies the clipped action; the memory records what the plant received.
+        self.feature_map.record_action(actions, state)
+        if self.action_scale != 1.0:
+            actions = actions * self.action_scale
+        return actions
+
+    def __repr__(self) -> str:
+        return f"LearnedPolicy({self.label!r})"

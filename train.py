@@ -1,0 +1,560 @@
+#!/usr/bin/env python
+"""Train a stable-baselines3 agent on an auv-envs environment and evaluate it on the thesis scenarios.
+
+Example::
+
+    python train.py --env BAUVYaw-v0 --algo ppo --timesteps 300000 --seed 0 --out runs/bauv-ppo
+    python train.py --env BAUVYaw-v0 --algo ppo --env-kwargs observation=output --out runs/bauv-ppo-output
+    python train.py --env BAUVYaw-v0 --algo ppo --resume runs/bauv-ppo/checkpoints/step_200000.zip --out runs/bauv-ppo
+
+Training distribution (domain randomization, :data:`TRAINING_DEFAULTS`): random commands and
+random true-plant factors every episode; ``--env-kwargs`` overrides it. The best model is
+chosen by an evaluation callback on *held-out* random episodes (a fixed set of seeds no
+training env uses); the final table evaluates on the named thesis scenarios, which training
+never sees, with Monte Carlo over plant uncertainty, next to the baselines.
+
+Hyperparameters: ``agents/hyperparams/<algo>.yml`` (rl-baselines3-zoo layout, see
+:mod:`agents.hyperparams`) or ``--hyperparams FILE``. Output in ``--out``: ``model.zip`` +
+``model.json`` (final), ``best_model.zip`` + ``.json``, ``checkpoints/step_N.zip`` + ``.json``,
+``evaluations.npz`` (eval callback), ``monitor/`` (training episodes), ``tb/`` (TensorBoard, if
+installed), ``learning_curve.png``, ``final_evaluation.md``. ``--resume PATH`` continues a run
+from a saved model up to a total of ``--timesteps`` env steps. Output feedback uses frame
+stacking (see :mod:`agents.features`), not recurrent PPO.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.util
+import json
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import agents
+from agents.features import FeatureMap, FeatureWrapper, default_feature_map
+from agents.hyperparams import algorithm_kwargs, load_hyperparams, normalize_kwargs
+
+#: Default training env keywords per env id: randomized commands and plants (domain randomization).
+TRAINING_DEFAULTS: dict[str, dict[str, Any]] = {
+    "BAUVYaw-v0": {"command": "random", "plant_uncertainty": 0.5},
+    "DivePlane-v0": {"scenario": "ch3-random"},  # random depth, speed and +-25 % coefficients
+}
+#: Plant uncertainty of the final Monte Carlo evaluation per env id (the issue's +-50 % / +-25 %).
+EVALUATION_UNCERTAINTY = {"BAUVYaw-v0": 0.5, "DivePlane-v0": 0.25}
+#: Seeds of the held-out evaluation episodes: offset from the training seeds.
+HELD_OUT_SEED_OFFSET = 1_000_000
+
+
+# ---------------------------------------------------------------------- argument parsing
+def _split_top_level(text: str) -> list[str]:
+    """Split on commas outside brackets and quotes: ``a=1,b={'x': 1, 'y': 2}``."""
+    parts, depth, quote, current = [], 0, "", []
+    for ch in text:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append("".join(current))
+            current = []
+            continue
+        current.append(ch)
+    parts.append("".join(current))
+    return [p.strip() for p in parts if p.strip()]
+
+
+def parse_env_kwargs(items: list[str] | None) -> dict[str, Any]:
+    """``["observation=output,fin_offset=0.03944"]`` -> dict; values as Python literals if they parse.
+
+    Also accepts the zoo's ``key:value`` form. A value that is not a literal stays a string.
+    """
+    result: dict[str, Any] = {}
+    for item in items or []:
+        for part in _split_top_level(item):
+            sep = "=" if "=" in part else (":" if ":" in part else "")
+            key, value = part.split(sep, 1) if sep else ("", "")
+            key = key.strip()
+            if not sep or not key.isidentifier():
+                raise ValueError(f"--env-kwargs expects key=value pairs separated by commas, got {part!r}")
+            value = value.strip()
+            try:
+                result[key] = ast.literal_eval(value)
+            except (ValueError, SyntaxError):
+                result[key] = value
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="train.py",
+        description="Train an SB3 agent on auv-envs and evaluate it on the thesis scenarios.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--env", default="BAUVYaw-v0", help="environment id")
+    parser.add_argument("--algo", default="ppo", help=f"one of {sorted(agents.ALGORITHMS)}")
+    parser.add_argument(
+        "--timesteps", type=int, default=None, help="total env steps (default: n_timesteps of the file)"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=None, help="output directory (default runs/<env>-<algo>-<seed>)")
+    parser.add_argument("--env-kwargs", nargs="+", default=None, help="training env keywords, key=value[,key=value]")
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel training envs (default: the file's n_envs)")
+    parser.add_argument(
+        "--hyperparams", default=None, help="zoo-style YAML file (default agents/hyperparams/<algo>.yml)"
+    )
+    parser.add_argument("--resume", default=None, help="saved model (.zip with its .json) to continue from")
+    parser.add_argument("--eval-freq", type=int, default=50_000, help="env steps between held-out evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="held-out episodes per evaluation")
+    parser.add_argument("--checkpoint-freq", type=int, default=100_000, help="env steps between checkpoints")
+    parser.add_argument("--final-episodes", type=int, default=5, help="Monte Carlo episodes per scenario (0: skip)")
+    parser.add_argument("--final-uncertainty", type=float, default=None, help="plant uncertainty of the final table")
+    parser.add_argument("--scenarios", default=None, help="glob of the final table's scenarios (default: matching)")
+    parser.add_argument("--max-minutes", type=float, default=None, help="stop training after this wall time")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
+    parser.add_argument("--verbose", type=int, default=0)
+    return parser
+
+
+# ---------------------------------------------------------------------- environment construction
+def _valid_env_ids() -> list[str]:
+    import auv_envs  # noqa: F401
+
+    return sorted(k for k, s in gym.registry.items() if str(s.entry_point).startswith("auv_envs"))
+
+
+class HeldOutSeeds(gym.Wrapper):
+    """Resets cycle through a fixed list of seeds: every evaluation sees the same held-out episodes."""
+
+    def __init__(self, env: gym.Env, seeds: list[int]) -> None:
+        super().__init__(env)
+        self.seeds = list(seeds)
+        self.index = 0
+
+    def restart(self) -> None:
+        self.index = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        seed = self.seeds[self.index % len(self.seeds)]
+        self.index += 1
+        return self.env.reset(seed=seed, options=options)
+
+
+def make_training_env(env_id: str, env_kwargs: dict[str, Any], feature_map: FeatureMap, monitor_file: str | None):
+    from stable_baselines3.common.monitor import Monitor
+
+    def factory() -> gym.Env:
+        env = gym.make(env_id, **env_kwargs)
+        return FeatureWrapper(Monitor(env, monitor_file), feature_map)
+
+    return factory
+
+
+def _normalization_stats(venv: Any) -> dict[str, Any] | None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not isinstance(venv, VecNormalize):
+        return None
+    stats: dict[str, Any] = {"norm_obs": bool(venv.norm_obs), "epsilon": float(venv.epsilon)}
+    if venv.norm_obs:  # VecNormalize keeps observation statistics only when it normalizes them
+        stats.update(mean=venv.obs_rms.mean.tolist(), var=venv.obs_rms.var.tolist(), count=float(venv.obs_rms.count))
+        stats["clip_obs"] = float(venv.clip_obs)
+    if venv.norm_reward:
+        stats.update(
+            return_mean=float(venv.ret_rms.mean),
+            return_var=float(venv.ret_rms.var),
+            return_count=float(venv.ret_rms.count),
+        )
+    return stats
+
+
+def _versions() -> dict[str, str]:
+    import stable_baselines3
+    import torch
+
+    return {
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gym.__version__,
+    }
+
+
+def write_metadata(model_file: Path, base: dict[str, Any], model: Any, venv: Any, **extra: Any) -> None:
+    """``NAME.json`` beside ``NAME.zip`` (format in :mod:`agents`)."""
+    meta = dict(base, num_timesteps=int(model.num_timesteps), normalization=_normalization_stats(venv), **extra)
+    agents.metadata_path(model_file).write_text(json.dumps(meta, indent=1, default=repr) + "\n")
+
+
+# ---------------------------------------------------------------------- callbacks
+def _callbacks(args: argparse.Namespace, out: Path, base_meta: dict, eval_venv: Any, n_envs: int, total: int):
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+    class Checkpoints(BaseCallback):
+        """Every ``freq`` env steps: ``checkpoints/step_N.zip`` and its metadata."""
+
+        def __init__(self, freq: int) -> None:
+            super().__init__()
+            self.freq, self.next = freq, None
+
+        def _on_step(self) -> bool:
+            if self.next is None:
+                self.next = (self.num_timesteps // self.freq + 1) * self.freq
+            if self.num_timesteps >= self.next:
+                self.next += self.freq
+                path = out / "checkpoints" / f"step_{self.num_timesteps}.zip"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                self.model.save(path)
+                write_metadata(path, base_meta, self.model, self.model.get_env())
+            return True
+
+    class BestMetadata(BaseCallback):
+        """Writes ``best_model.json`` whenever the eval callback saves a new best model."""
+
+        def _on_step(self) -> bool:
+            write_metadata(out / "best_model.zip", base_meta, self.model, self.model.get_env(), best=True)
+            return True
+
+    class RestartHeldOut(EvalCallback):
+        """The eval callback, restarting the held-out seed cycle before every evaluation."""
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.env_method("restart")
+                self.eval_env.reset()
+            return super()._on_step()
+
+    class SimpleProgress(BaseCallback):
+        """Fallback progress report (tqdm + rich missing): a line every 10 %."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.start, self.next, self.first = time.perf_counter(), 0.1, 0
+
+        def _on_training_start(self) -> None:
+            self.first = self.num_timesteps
+
+        def _on_step(self) -> bool:
+            done = (self.num_timesteps - self.first) / max(1, total)
+            if done >= self.next:
+                elapsed = time.perf_counter() - self.start
+                eta = elapsed / done * (1 - done) if done > 0 else math.nan
+                print(
+                    f"  {100 * done:5.1f} %  {self.num_timesteps} steps  {elapsed:6.0f} s  eta {eta:5.0f} s", flush=True
+                )
+                self.next += 0.1
+            return True
+
+    class TimeBudget(BaseCallback):
+        """Stops training (then saves and evaluates as usual) after ``minutes`` of wall time."""
+
+        def __init__(self, minutes: float) -> None:
+            super().__init__()
+            self.seconds, self.start = 60.0 * minutes, time.perf_counter()
+
+        def _on_training_start(self) -> None:
+            self.start = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            if time.perf_counter() - self.start < self.seconds:
+                return True
+            print(f"time budget of {self.seconds / 60:.1f} min reached at {self.num_timesteps} steps", flush=True)
+            return False
+
+    callbacks: list[Any] = [Checkpoints(max(1, args.checkpoint_freq))]
+    if args.max_minutes is not None:
+        callbacks.append(TimeBudget(args.max_minutes))
+    if args.eval_freq > 0 and args.eval_episodes > 0:
+        callbacks.append(
+            RestartHeldOut(
+                eval_venv,
+                n_eval_episodes=args.eval_episodes,
+                eval_freq=max(1, args.eval_freq // n_envs),
+                best_model_save_path=str(out),
+                log_path=str(out),
+                deterministic=True,
+                callback_on_new_best=BestMetadata(),
+                verbose=args.verbose,
+            )
+        )
+    use_bar = all(importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
+    if not use_bar:
+        callbacks.append(SimpleProgress())
+    return callbacks, use_bar
+
+
+# ---------------------------------------------------------------------- final evaluation
+def _final_scenarios(env_id: str, env_kwargs: dict[str, Any], pattern: str | None) -> list[str]:
+    from auv_envs.scenarios import get_scenario, scenario_names
+
+    names = scenario_names(pattern or "*", env_id=env_id)
+    if pattern is None:  # the thesis cases of the plant and decision interval the agent learned
+        names = [n for n in names if "random" not in n]
+        if env_id == "BAUVYaw-v0":
+            d_f = env_kwargs.get("fin_offset") or 0.01
+            names = [n for n in names if math.isclose(get_scenario(n).env_kwargs.get("fin_offset", 0.01), d_f)]
+        if env_id == "DivePlane-v0":
+            dt = env_kwargs.get("dt", 0.05)
+            names = [n for n in names if math.isclose(get_scenario(n).env_kwargs.get("dt", 0.05), dt)]
+    return names
+
+
+def final_evaluation(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    agent_files: dict[str, Path],
+    *,
+    episodes: int,
+    uncertainty: float,
+    pattern: str | None,
+    seed: int,
+) -> str:
+    """The markdown table of the agents, ``heading-pd`` and each scenario's thesis controllers."""
+    import baselines
+    from agents.evaluation import evaluate_scenarios, format_table
+    from auv_envs.scenarios import get_scenario
+
+    plant_keys = {k: v for k, v in env_kwargs.items() if k in agents.INTERFACE_KEYS}
+    names = _final_scenarios(env_id, env_kwargs, pattern)
+    if not names:
+        return f"(no scenarios of {env_id} match {pattern!r})"
+    rows = []
+    for name in names:
+        policies: dict[str, Any] = {
+            label: (lambda env, f=path, lab=label: agents.load(f, env, label=lab))
+            for label, path in agent_files.items()
+        }
+        scenario = get_scenario(name)
+        needs = {label: {} for label in policies}
+        candidates = list(scenario.controllers) + (["heading-pd"] if env_id == "BAUVYaw-v0" else [])
+        for controller in candidates:
+            if controller in baselines.names():
+                design = dict(scenario.design) if controller in scenario.controllers else {}
+                policies[controller] = lambda env, c=controller, d=design: baselines.make(c, env, **d)
+                # a baseline declares the env keywords it needs (e.g. output feedback); else the agent's
+                needs[controller] = dict(getattr(baselines.policy_class(controller), "env_kwargs", None) or {})
+        rows += evaluate_scenarios(
+            env_id,
+            [name],
+            policies,
+            env_kwargs=plant_keys,
+            policy_env_kwargs=needs,
+            episodes=episodes,
+            uncertainty=uncertainty,
+            seed=seed,
+        )
+    return format_table(rows, env_id)
+
+
+def save_learning_curve(out: Path, title: str) -> Path | None:
+    """``learning_curve.png`` from ``evaluations.npz``: held-out return (mean, worst-best) vs env steps."""
+    data_file = out / "evaluations.npz"
+    if not data_file.is_file() or importlib.util.find_spec("matplotlib") is None:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.load(data_file)
+    steps, returns = data["timesteps"], data["results"]
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    ax.plot(steps, returns.mean(axis=1), color="tab:blue", label="held-out mean return")
+    ax.fill_between(
+        steps, returns.min(axis=1), returns.max(axis=1), color="tab:blue", alpha=0.2, label="worst to best episode"
+    )
+    ax.set_xlabel("env steps")
+    ax.set_yscale("symlog", linthresh=1.0)  # early returns are ~100x the final ones
+    ax.set_ylabel("episode return (symlog)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "learning_curve.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------- main
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.algo not in agents.ALGORITHMS:
+        parser.error(
+            f"unknown algorithm {args.algo!r}; valid: {sorted(agents.ALGORITHMS)} "
+            "(output feedback uses frame stacking, see agents/features.py)"
+        )
+    valid_envs = _valid_env_ids()
+    if args.env not in valid_envs:
+        parser.error(f"unknown environment {args.env!r}; valid: {valid_envs}")
+    if args.max_minutes is not None and not args.max_minutes > 0:
+        parser.error(f"--max-minutes must be > 0, got {args.max_minutes}")
+    for name in ("timesteps", "n_envs", "threads"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1, got {value}")
+    try:
+        cli_kwargs = parse_env_kwargs(args.env_kwargs)
+        settings = load_hyperparams(args.algo, args.env, args.hyperparams)
+        resume_meta = agents.read_metadata(args.resume) if args.resume else None
+    except (ValueError, FileNotFoundError) as err:
+        parser.error(str(err))
+    if resume_meta is not None and (resume_meta["env_id"], resume_meta["algo"]) != (args.env, args.algo):
+        parser.error(
+            f"--resume model was trained with --env {resume_meta['env_id']} --algo {resume_meta['algo']}, "
+            f"not --env {args.env} --algo {args.algo}"
+        )
+
+    import torch
+
+    torch.set_num_threads(args.threads)
+    if importlib.util.find_spec("tqdm") is not None:  # SB3's rich progress bar is "experimental" in tqdm
+        from tqdm import TqdmExperimentalWarning
+
+        warnings.filterwarnings("ignore", category=TqdmExperimentalWarning)
+    algo_cls = agents.algorithm_class(args.algo)
+    if resume_meta is not None:
+        env_kwargs = dict(resume_meta["env_kwargs"], **cli_kwargs)
+    else:
+        env_kwargs = dict(TRAINING_DEFAULTS.get(args.env, {}), **(settings.get("env_kwargs") or {}), **cli_kwargs)
+    try:
+        probe = gym.make(args.env, **env_kwargs)
+        n_stack = settings.get("frame_stack")
+        feature_map = (
+            FeatureMap.from_dict(resume_meta["features"])
+            if resume_meta is not None
+            else default_feature_map(probe, None if n_stack is None else int(n_stack))
+        )
+        kwargs = algorithm_kwargs(algo_cls, settings, int(np.prod(probe.action_space.shape)))
+        norm_kwargs = normalize_kwargs(settings)
+    except (ValueError, TypeError) as err:
+        parser.error(str(err))
+    n_envs = args.n_envs or int(settings.get("n_envs", 1))
+    total = args.timesteps or int(float(settings.get("n_timesteps", 100_000)))
+    out = Path(args.out or f"runs/{args.env}-{args.algo}-{args.seed}")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "monitor").mkdir(exist_ok=True)
+
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv: Any = DummyVecEnv(
+        [make_training_env(args.env, env_kwargs, feature_map, str(out / "monitor" / str(i))) for i in range(n_envs)]
+    )
+    venv.seed(args.seed)
+    eval_seeds = [args.seed + HELD_OUT_SEED_OFFSET + i for i in range(max(1, args.eval_episodes))]
+    eval_venv: Any = DummyVecEnv(
+        [lambda: HeldOutSeeds(make_training_env(args.env, env_kwargs, feature_map, None)(), eval_seeds)]
+    )
+    if norm_kwargs is not None:
+        venv = VecNormalize(venv, **{"gamma": float(settings.get("gamma", 0.99)), **norm_kwargs})
+        eval_venv = VecNormalize(eval_venv, training=False, **{**norm_kwargs, "norm_reward": False})
+        stats = (resume_meta or {}).get("normalization")
+        if stats and "mean" in stats:
+            venv.obs_rms.mean, venv.obs_rms.var = np.array(stats["mean"]), np.array(stats["var"])
+            venv.obs_rms.count = stats["count"]
+        if stats and "return_mean" in stats:
+            venv.ret_rms.mean, venv.ret_rms.var = stats["return_mean"], stats["return_var"]
+            venv.ret_rms.count = stats["return_count"]
+
+    tensorboard = importlib.util.find_spec("tensorboard") is not None
+    if not tensorboard:
+        print("note: tensorboard is not installed, no TensorBoard logs (pip install tensorboard)")
+    tb_dir = str(out / "tb") if tensorboard else None
+    if resume_meta is not None:
+        model = algo_cls.load(args.resume, env=venv, device="cpu", tensorboard_log=tb_dir)
+        remaining = total - int(model.num_timesteps)
+        if remaining <= 0:
+            parser.error(f"--resume model already has {model.num_timesteps} steps >= --timesteps {total}")
+    else:
+        try:
+            model = algo_cls(
+                settings.get("policy", "MlpPolicy"),
+                venv,
+                seed=args.seed,
+                verbose=args.verbose,
+                tensorboard_log=tb_dir,
+                device="cpu",
+                **kwargs,
+            )
+        except (ValueError, TypeError) as err:
+            parser.error(f"bad hyperparameters for {args.algo}: {err}")
+        remaining = total
+
+    base_meta = {
+        "format": agents.FORMAT,
+        "algo": args.algo,
+        "env_id": args.env,
+        "env_kwargs": env_kwargs,
+        "control_limit": float(getattr(probe.unwrapped, "control_limit", 1.0)),
+        "features": feature_map.to_dict(),
+        "seed": args.seed,
+        "hyperparams": settings,
+        "command": "python train.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        "versions": _versions(),
+    }
+    callbacks, use_bar = _callbacks(args, out, base_meta, eval_venv, n_envs, remaining)
+    print(
+        f"training {args.algo} on {args.env} {env_kwargs} for {remaining} steps, {n_envs} env(s), "
+        f"features {feature_map.kind} x{feature_map.n_stack}, out {out}",
+        flush=True,
+    )
+    start = time.perf_counter()
+    model.learn(
+        total_timesteps=remaining,
+        callback=callbacks,
+        progress_bar=use_bar,
+        reset_num_timesteps=resume_meta is None,
+        tb_log_name=args.algo,
+    )
+    wall = time.perf_counter() - start
+    previous_wall = float((resume_meta or {}).get("train_seconds", 0.0))
+    model.save(out / "model.zip")
+    write_metadata(out / "model.zip", base_meta, model, venv, train_seconds=previous_wall + wall)
+    if (out / "best_model.zip").is_file():  # the best model's wall time is the run's up to now
+        meta = json.loads((out / "best_model.json").read_text())
+        meta["train_seconds"] = previous_wall + wall
+        (out / "best_model.json").write_text(json.dumps(meta, indent=1, default=repr) + "\n")
+    done = int(model.num_timesteps) - (int(resume_meta["num_timesteps"]) if resume_meta else 0)
+    print(f"trained {done} steps in {wall:.0f} s ({done / wall:.0f} steps/s); saved {out}/model.zip")
+    curve = save_learning_curve(out, f"{args.algo.upper()} on {args.env} (seed {args.seed})")
+    if curve is not None:
+        print(f"learning curve: {curve}")
+
+    if args.final_episodes > 0:
+        files = {"agent (final)": out / "model.zip"}
+        if (out / "best_model.zip").is_file():
+            files["agent (best)"] = out / "best_model.zip"
+        uncertainty = (
+            args.final_uncertainty if args.final_uncertainty is not None else EVALUATION_UNCERTAINTY.get(args.env, 0.0)
+        )
+        table = final_evaluation(
+            args.env,
+            env_kwargs,
+            files,
+            episodes=args.final_episodes,
+            uncertainty=uncertainty,
+            pattern=args.scenarios,
+            seed=args.seed + 2 * HELD_OUT_SEED_OFFSET,
+        )
+        text = (
+            f"Final evaluation on the thesis scenarios: plant uncertainty +-{100 * uncertainty:.0f} %, "
+            f"{args.final_episodes} paired Monte Carlo episodes per row.\n\n{table}\n"
+        )
+        (out / "final_evaluation.md").write_text(text)
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
