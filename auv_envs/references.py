@@ -27,10 +27,14 @@ __all__ = [
 
 
 def _check_finite(obj: object) -> None:
-    for f in fields(obj):  # type: ignore[arg-type]
-        value = getattr(obj, f.name)
+    for name, value in vars(obj).items():  # the dataclass fields (cheaper than fields(): resets call this)
         if isinstance(value, float | int) and not math.isfinite(value):
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
+            raise ValueError(f"{type(obj).__name__}.{name} must be finite, got {value!r}")
+
+
+def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    """One draw uniform in [low, high): rng.uniform's distribution at a fifth of its cost per call."""
+    return low + (high - low) * rng.random()
 
 
 @dataclass(frozen=True)
@@ -151,20 +155,20 @@ class RandomCommand:
         return bound
 
     def sample(self, rng: np.random.Generator) -> SetPoint | Sinusoid | Turn:
-        kind = self.kinds[int(rng.integers(len(self.kinds)))]
+        # Called at every reset (per row in the vector env): scalar draws via rng.random().
+        kind = self.kinds[int(rng.random() * len(self.kinds))]
         if kind == "setpoint":
             return SetPoint(
-                target=float(rng.uniform(-self.max_heading, self.max_heading)),
-                rate=float(rng.uniform(*self.rate_range)),
+                target=_uniform(rng, -self.max_heading, self.max_heading), rate=_uniform(rng, *self.rate_range)
             )
         if kind == "sinusoid":
             return Sinusoid(
-                amplitude=float(rng.uniform(0.1, 0.5) * self.max_heading),
-                angular_frequency=float(rng.uniform(*self.frequency_range)),
-                ramp_rate=float(rng.uniform(*self.rate_range)),
+                amplitude=_uniform(rng, 0.1, 0.5) * self.max_heading,
+                angular_frequency=_uniform(rng, *self.frequency_range),
+                ramp_rate=_uniform(rng, *self.rate_range),
             )
-        rate = float(rng.uniform(0.25, 1.0) * self.max_turn_rate * rng.choice((-1.0, 1.0)))
-        return Turn(rate=rate)
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        return Turn(rate=_uniform(rng, 0.25, 1.0) * self.max_turn_rate * sign)
 
 
 Command = SetPoint | Sinusoid | Turn | RandomCommand
