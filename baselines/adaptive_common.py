@@ -324,6 +324,47 @@ class DirectMRAC(AdaptivePolicy):
         #: Gamma = gain * I.
         self.gain = self.gain_fraction * (2.0 / self.kp_bound)
 
+    #: State key of the previous regressor w(k-1) (4.22)/(5.20).
+    regressor_key = "w_prev"
+
     def ideal_parameters(self, sd: SampledDataModel) -> np.ndarray:
         """theta* by model matching on the nominal sampled-data model."""
         raise NotImplementedError
+
+    def tracking_error(self, observation: np.ndarray) -> np.ndarray:
+        """e(k) = y(k) - y_m(k) from the observation rows."""
+        raise NotImplementedError
+
+    def regressor(self, observation: np.ndarray, state: dict[str, np.ndarray]) -> np.ndarray:
+        """w(k) (rows) of the control law u(k) = theta(k)^T w(k) (4.18)/(5.14)."""
+        raise NotImplementedError
+
+    def act(self, observation: np.ndarray, state: dict[str, np.ndarray]) -> np.ndarray:
+        # One sample of (4.18)-(4.25) / (5.14)-(5.22): update from e(k) and w(k-1), then u(k).
+        if state["step"][0] == 0.0 and not state["step"].any():
+            self._history.clear()  # every row starts an episode now
+        theta, rho = state["theta"], state["rho"]
+        error = self.tracking_error(observation)
+        theta_next, rho_next, eps, xi = mrac_gradient_step(
+            theta, rho, state[self.regressor_key], state["beta_prev"], error, self.sign_kp, self.gain, self.rho_gain
+        )
+        w = self.regressor(observation, state)
+        beta = rowdot(theta, w)  # with theta(k)
+        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
+        saturated = applied != beta
+        if self._history.enabled:
+            self._history.record(
+                theta=theta,
+                rho=rho,
+                epsilon=eps,
+                xi=xi,
+                error=error,
+                beta=beta,
+                saturated=saturated,
+                step=state["step"],
+            )
+        self._count_saturation(saturated)
+        state["theta"], state["rho"] = theta_next, rho_next
+        state[self.regressor_key], state["beta_prev"] = w, applied
+        state["step"] = state["step"] + 1.0
+        return (beta / self.max_bias)[:, None]

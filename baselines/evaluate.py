@@ -88,18 +88,7 @@ STATUS_UNAVAILABLE = "unavailable"
 DEG = math.pi / 180.0
 
 #: Metrics shown in the table, in order (all of :data:`baselines.metrics.METRIC_NAMES` go to the files).
-TABLE_METRICS = (
-    "settling_time",
-    "overshoot",
-    "rms_error",
-    "max_error",
-    "steady_state_error",
-    "iae",
-    "itae",
-    "peak_control",
-    "time_saturated",
-    "control_effort",
-)
+TABLE_METRICS = tuple(m for m in METRIC_NAMES if m not in ("control_variation", "final_error"))
 #: Unit of each metric as (signal role, power of the role's unit, power of seconds) or a fixed unit.
 METRIC_UNITS: dict[str, tuple[str | None, int, int] | str] = {
     "settling_time": "s",

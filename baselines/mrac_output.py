@@ -30,9 +30,7 @@ from auv_envs.models.bauv import SampledDataModel
 from baselines.adaptive_common import (
     OUTPUT_FIELDS,
     DirectMRAC,
-    mrac_gradient_step,
     output_feedback_matching,
-    rowdot,
 )
 from baselines.base import ControllerState
 
@@ -82,40 +80,18 @@ class MRACOutput(DirectMRAC):
             "step": np.zeros(n),
         }
 
-    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
-        n = observation.shape[0]
-        if state["step"][0] == 0.0 and not state["step"].any():
-            self._history.clear()
-        theta, rho = state["theta"], state["rho"]
-        psi = observation[:, 0]
-        error = psi - observation[:, 2]  # e(k) = y - y_m
-        theta_next, rho_next, eps, xi = mrac_gradient_step(
-            theta, rho, state["omega_prev"], state["beta_prev"], error, self.sign_kp, self.gain, self.rho_gain
-        )
+    regressor_key = "omega_prev"
+
+    def tracking_error(self, observation: np.ndarray) -> np.ndarray:
+        return observation[:, 0] - observation[:, 2]  # e(k) = y - y_m
+
+    def regressor(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
         previous = state["omega_prev"]
-        omega = np.empty((n, 7))
+        omega = np.empty((observation.shape[0], 7))
         omega[:, 0] = previous[:, 1]  # w_1(k) = (u(k-2), u(k-1)), (5.6)
         omega[:, 1] = state["beta_prev"]
         omega[:, 2:4] = previous[:, 3:5]  # w_2a(k) = (y(k-2), y(k-1)), (5.7)
-        omega[:, 4] = psi
+        omega[:, 4] = observation[:, 0]  # y(k)
         omega[:, 5] = observation[:, 1]  # y_m[(k+1)T] = r(kT)
         omega[:, 6] = 1.0
-        beta = rowdot(theta, omega)  # (5.14) with theta(k)
-        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
-        saturated = applied != beta
-        if self._history.enabled:
-            self._history.record(
-                theta=theta,
-                rho=rho,
-                epsilon=eps,
-                xi=xi,
-                error=error,
-                beta=beta,
-                saturated=saturated,
-                step=state["step"],
-            )
-        self._count_saturation(saturated)
-        state["theta"], state["rho"] = theta_next, rho_next
-        state["omega_prev"], state["beta_prev"] = omega, applied
-        state["step"] = state["step"] + 1.0
-        return (beta / self.max_bias)[:, None]
+        return omega

@@ -30,8 +30,6 @@ from auv_envs.models.bauv import SampledDataModel
 from baselines.adaptive_common import (
     STATE_FIELDS,
     DirectMRAC,
-    mrac_gradient_step,
-    rowdot,
     state_feedback_matching,
 )
 from baselines.base import ControllerState
@@ -79,34 +77,11 @@ class MRACState(DirectMRAC):
             "step": np.zeros(n),
         }
 
-    def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
-        n = observation.shape[0]
-        if state["step"][0] == 0.0 and not state["step"].any():
-            self._history.clear()  # every row starts an episode now
-        theta, rho = state["theta"], state["rho"]
-        error = observation[:, 2] - observation[:, 4]  # e(k) = psi - y_m
-        theta_next, rho_next, eps, xi = mrac_gradient_step(
-            theta, rho, state["w_prev"], state["beta_prev"], error, self.sign_kp, self.gain, self.rho_gain
-        )
-        w = np.empty((n, 5))
-        w[:, :4] = observation[:, :4]  # (v, r, psi, r_cmd(k))
+    def tracking_error(self, observation: np.ndarray) -> np.ndarray:
+        return observation[:, 2] - observation[:, 4]  # e(k) = psi - y_m
+
+    def regressor(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
+        w = np.empty((observation.shape[0], 5))
+        w[:, :4] = observation[:, :4]  # (v, r, psi, r_cmd(k)), (4.18)
         w[:, 4] = 1.0
-        beta = rowdot(theta, w)  # (4.18) with theta(k)
-        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
-        saturated = applied != beta
-        if self._history.enabled:
-            self._history.record(
-                theta=theta,
-                rho=rho,
-                epsilon=eps,
-                xi=xi,
-                error=error,
-                beta=beta,
-                saturated=saturated,
-                step=state["step"],
-            )
-        self._count_saturation(saturated)
-        state["theta"], state["rho"] = theta_next, rho_next
-        state["w_prev"], state["beta_prev"] = w, applied
-        state["step"] = state["step"] + 1.0
-        return (beta / self.max_bias)[:, None]
+        return w
