@@ -1,6 +1,6 @@
 """Per-decision cost of the adaptive yaw policies, next to one BAUVYaw-v0 step in the same run.
 
-Run: ``/work/venv/bin/python benchmarks/bench_adaptive.py``
+Run: ``python benchmarks/bench_adaptive.py``
 
 For each policy (``mrac-state``, ``mrac-output``, ``indirect-adaptive``) on its own thesis
 scenario: the time of one ``predict`` on a single observation (the policy's whole decision:

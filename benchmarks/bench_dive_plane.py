@@ -1,6 +1,6 @@
 """Speed of DivePlane-v0 and of one SDRE decision, against references measured in the same run.
 
-Run: ``/work/venv/bin/python benchmarks/bench_dive_plane.py``
+Run: ``python benchmarks/bench_dive_plane.py``
 
 1. Environment steps per second with ``gym.make`` (default wrappers), DivePlane-v0 at its
    default dt = 0.05 s next to Pendulum-v1. Goal: ratio >= 0.5.

@@ -1,6 +1,6 @@
 """Speed at scale (issue 7): env steps/s, per-decision cost of the baselines, PPO throughput, evaluation time.
 
-Run: ``/work/venv/bin/python benchmarks/bench_envs.py`` (about 2-3 minutes on 2 cores; ``--quick``
+Run: ``python benchmarks/bench_envs.py`` (about 2-3 minutes on 2 cores; ``--quick``
 for a ~1 minute smoke run with shorter timings, ``--skip-eval`` to leave out the evaluation run).
 
 Printed tables (every ratio is between figures measured in this run):

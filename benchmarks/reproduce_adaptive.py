@@ -1,6 +1,6 @@
 """Tables of docs/reproduction.md (chapters 4-6): the thesis cases of sections 4.3, 5.3, 6.4 and more.
 
-Run: ``/work/venv/bin/python benchmarks/reproduce_adaptive.py`` (about 20 s). Prints markdown.
+Run: ``python benchmarks/reproduce_adaptive.py`` (about 20 s). Prints markdown.
 
 Every case runs the scenario's own controller with the scenario's ``design`` through the
 generic tools: ``baselines.rollout.rollout(env, policy, seed=0)`` and
