@@ -68,6 +68,12 @@ class Policy(ABC):
         """Actions ``(n, act_dim)`` for observations ``(n, obs_dim)``; updates ``state`` in place."""
 
     # ---------------------------------------------------------------- public API
+    @property
+    def internal_state(self) -> ControllerState | None:
+        """The per-row controller state (arrays with leading dimension n) after the last
+        ``predict``, for diagnostics and plots (e.g. the SDRE slack); ``None`` before the first."""
+        return self._state
+
     def reset(self) -> None:
         """Forget the internal state of every row (the next call starts episodes)."""
         self._state = None

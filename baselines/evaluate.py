@@ -504,7 +504,7 @@ class _StateRecorder:
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> Any:
         out = self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
-        internal = getattr(self.policy, "_state", None)  # baselines.base.Policy's per-row state
+        internal = getattr(self.policy, "internal_state", None)  # baselines.base.Policy's per-row state
         snapshot: dict[str, float] = {}
         if isinstance(internal, Mapping):
             for key, value in internal.items():
