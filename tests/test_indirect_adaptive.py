@@ -8,6 +8,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from policy_checks import assert_batched_equals_one_at_a_time, assert_episode_start_resets_only_flagged_rows
 
 import auv_envs  # noqa: F401  (registers the environments)
 import baselines
@@ -200,29 +201,13 @@ def test_wave_at_another_frequency_leaves_a_heading_error(frequency: float) -> N
 # ------------------------------------------------------------------ interface
 def test_batched_predict_equals_one_at_a_time() -> None:
     envs = [make_env(s) for s in ("ch6-A1", "ch6-A2", "ch6-A3")]
-    batch = baselines.make("indirect-adaptive", envs[0], uncertainty=0.2)
-    single = [baselines.make("indirect-adaptive", e, uncertainty=0.2) for e in envs]
-    obs = np.stack([e.reset(seed=0)[0] for e in envs])
-    for _ in range(60):
-        a_batch, _ = batch.predict(obs)
-        a_single = np.stack([p.predict(o)[0] for p, o in zip(single, obs, strict=True)])
-        np.testing.assert_allclose(a_batch, a_single, rtol=0, atol=1e-6)
-        obs = np.stack([e.step(a)[0] for e, a in zip(envs, a_single, strict=True)])
+    batch = assert_batched_equals_one_at_a_time("indirect-adaptive", envs, {"uncertainty": 0.2})
     assert batch.history["controller"].shape == (60, 3, 7)
 
 
 def test_episode_start_resets_only_flagged_rows() -> None:
-    env = make_env("ch6-A1")
-    policy = baselines.make("indirect-adaptive", env, uncertainty=0.2)
-    fresh = baselines.make("indirect-adaptive", env, uncertainty=0.2)
-    twin = baselines.make("indirect-adaptive", env, uncertainty=0.2)
     obs = np.random.default_rng(3).normal(0.0, 0.002, size=(20, 2, 3)).astype(np.float32)
-    for k in range(10):
-        policy.predict(obs[k])
-        twin.predict(obs[k][1])
-    a, _ = policy.predict(obs[10], episode_start=np.array([True, False]))
-    assert a[0] == pytest.approx(fresh.predict(obs[10][0])[0], abs=1e-7)
-    assert a[1] == pytest.approx(twin.predict(obs[10][1])[0], abs=1e-7)
+    assert_episode_start_resets_only_flagged_rows("indirect-adaptive", make_env("ch6-A1"), {"uncertainty": 0.2}, obs)
 
 
 @pytest.mark.parametrize(

@@ -7,6 +7,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from policy_checks import assert_batched_equals_one_at_a_time, assert_episode_start_resets_only_flagged_rows
 
 import auv_envs  # noqa: F401  (registers the environments)
 import baselines
@@ -142,31 +143,14 @@ def test_applied_bias_feeds_the_filters_when_saturated() -> None:
 
 # ------------------------------------------------------------------ interface
 def test_batched_predict_equals_one_at_a_time() -> None:
-    names = ("ch5-A1", "ch5-A4", "ch5-A7")
-    envs = [make_env(s) for s in names]
-    batch = baselines.make("mrac-output", envs[0], uncertainty=0.5)
-    single = [baselines.make("mrac-output", e, uncertainty=0.5) for e in envs]
-    obs = np.stack([e.reset(seed=0)[0] for e in envs])
-    for _ in range(60):
-        a_batch, _ = batch.predict(obs)
-        a_single = np.stack([p.predict(o)[0] for p, o in zip(single, obs, strict=True)])
-        np.testing.assert_allclose(a_batch, a_single, rtol=0, atol=1e-6)
-        obs = np.stack([e.step(a)[0] for e, a in zip(envs, a_single, strict=True)])
+    envs = [make_env(s) for s in ("ch5-A1", "ch5-A4", "ch5-A7")]
+    batch = assert_batched_equals_one_at_a_time("mrac-output", envs, {"uncertainty": 0.5})
     assert batch.history["theta"].shape == (60, 3, 7)
 
 
 def test_episode_start_resets_only_flagged_rows() -> None:
-    env = make_env("ch5-A1")
-    policy = baselines.make("mrac-output", env, uncertainty=0.5)
-    fresh = baselines.make("mrac-output", env, uncertainty=0.5)
-    twin = baselines.make("mrac-output", env, uncertainty=0.5)
     obs = np.random.default_rng(2).normal(0.0, 0.05, size=(20, 2, 3)).astype(np.float32)
-    for k in range(10):
-        policy.predict(obs[k])
-        twin.predict(obs[k][1])
-    a, _ = policy.predict(obs[10], episode_start=np.array([True, False]))
-    assert a[0] == pytest.approx(fresh.predict(obs[10][0])[0], abs=1e-7)
-    assert a[1] == pytest.approx(twin.predict(obs[10][1])[0], abs=1e-7)
+    assert_episode_start_resets_only_flagged_rows("mrac-output", make_env("ch5-A1"), {"uncertainty": 0.5}, obs)
 
 
 @pytest.mark.parametrize(

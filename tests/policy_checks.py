@@ -1,0 +1,44 @@
+"""Checks of the shared policy interface that every stateful controller's tests run."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+from baselines.base import Policy
+
+
+def assert_batched_equals_one_at_a_time(
+    name: str, envs: list[gym.Env], design: dict[str, Any], steps: int = 60, atol: float = 1e-6
+) -> Policy:
+    """One policy over the stacked observations of ``envs`` acts as one policy per env; returns
+    the batched policy (for checks of its history)."""
+    batch = baselines.make(name, envs[0], **design)
+    single = [baselines.make(name, e, **design) for e in envs]
+    obs = np.stack([e.reset(seed=0)[0] for e in envs])
+    for _ in range(steps):
+        a_batch, _ = batch.predict(obs)
+        a_single = np.stack([p.predict(o)[0] for p, o in zip(single, obs, strict=True)])
+        np.testing.assert_allclose(a_batch, a_single, rtol=0, atol=atol)
+        obs = np.stack([e.step(a)[0] for e, a in zip(envs, a_single, strict=True)])
+    return batch
+
+
+def assert_episode_start_resets_only_flagged_rows(
+    name: str, env: gym.Env, design: dict[str, Any], obs: np.ndarray, tol: float = 1e-7
+) -> None:
+    """``obs`` of shape (>= 11, 2, obs_dim): after 10 batched steps, ``episode_start = (True,
+    False)`` makes row 0 act as a fresh controller and row 1 as its own one-row twin."""
+    policy = baselines.make(name, env, **design)
+    fresh = baselines.make(name, env, **design)
+    twin = baselines.make(name, env, **design)
+    for k in range(10):
+        policy.predict(obs[k])
+        twin.predict(obs[k][1])
+    a, _ = policy.predict(obs[10], episode_start=np.array([True, False]))
+    assert a[0] == pytest.approx(fresh.predict(obs[10][0])[0], abs=tol)
+    assert a[1] == pytest.approx(twin.predict(obs[10][1])[0], abs=tol)
