@@ -312,48 +312,24 @@ def _final_scenarios(env_id: str, env_kwargs: dict[str, Any], pattern: str | Non
 def final_evaluation(
     env_id: str,
     env_kwargs: dict[str, Any],
-    agent_files: dict[str, Path],
+    agent_files: list[Path],
     *,
     episodes: int,
     uncertainty: float,
     pattern: str | None,
     seed: int,
 ) -> str:
-    """The markdown table of the agents, ``heading-pd`` and each scenario's thesis controllers."""
-    import baselines
-    from agents.evaluation import evaluate_scenarios, format_table
-    from auv_envs.scenarios import get_scenario
+    """The evaluation script's markdown table (:mod:`baselines.evaluate`, paired seeds) of the
+    agents next to each scenario's thesis controllers (and ``heading-pd`` for the BAUV)."""
+    from baselines.evaluate import format_table, plan_rows, run_evaluation
 
-    plant_keys = {k: v for k, v in env_kwargs.items() if k in agents.INTERFACE_KEYS}
     names = _final_scenarios(env_id, env_kwargs, pattern)
     if not names:
         return f"(no scenarios of {env_id} match {pattern!r})"
-    rows = []
-    for name in names:
-        policies: dict[str, Any] = {
-            label: (lambda env, f=path, lab=label: agents.load(f, env, label=lab))
-            for label, path in agent_files.items()
-        }
-        scenario = get_scenario(name)
-        needs = {label: {} for label in policies}
-        candidates = list(scenario.controllers) + (["heading-pd"] if env_id == "BAUVYaw-v0" else [])
-        for controller in candidates:
-            if controller in baselines.names():
-                design = dict(scenario.design) if controller in scenario.controllers else {}
-                policies[controller] = lambda env, c=controller, d=design: baselines.make(c, env, **d)
-                # a baseline declares the env keywords it needs (e.g. output feedback); else the agent's
-                needs[controller] = dict(getattr(baselines.policy_class(controller), "env_kwargs", None) or {})
-        rows += evaluate_scenarios(
-            env_id,
-            [name],
-            policies,
-            env_kwargs=plant_keys,
-            policy_env_kwargs=needs,
-            episodes=episodes,
-            uncertainty=uncertainty,
-            seed=seed,
-        )
-    return format_table(rows, env_id)
+    controllers = ["thesis", "heading-pd"] if env_id == "BAUVYaw-v0" else ["thesis"]
+    rows = plan_rows(names, controllers, agents=[str(path) for path in agent_files])
+    evaluation = run_evaluation(rows, episodes=episodes, plant_uncertainty=uncertainty, seed=seed)
+    return format_table(evaluation.rows, markdown=True)
 
 
 def save_learning_curve(out: Path, title: str) -> Path | None:
@@ -532,9 +508,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"learning curve: {curve}")
 
     if args.final_episodes > 0:
-        files = {"agent (final)": out / "model.zip"}
+        files = [out / "model.zip"]
         if (out / "best_model.zip").is_file():
-            files["agent (best)"] = out / "best_model.zip"
+            files.append(out / "best_model.zip")
         uncertainty = (
             args.final_uncertainty if args.final_uncertainty is not None else EVALUATION_UNCERTAINTY.get(args.env, 0.0)
         )
