@@ -14,11 +14,9 @@ shared; the minimum is the least disturbed measurement).
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import gymnasium as gym
 import numpy as np
+from timing import best_time
 
 import auv_envs  # noqa: F401  (registers BAUVYaw-v0)
 import baselines
@@ -34,21 +32,6 @@ CASES = (
 def options(name: str, design: dict, history: bool) -> dict:
     """Design keywords of ``name`` (heading-pd has neither the scenario design nor a history)."""
     return {} if name == "heading-pd" else {"record_history": history, **design}
-
-
-def best_time(fn: Callable[[], object], number: int, repeats: int = 7) -> float:
-    """Best (smallest) mean *CPU* time of ``number`` calls over ``repeats`` repeats [s].
-
-    Process CPU time, not wall time: on the shared machine other jobs take the cores for
-    whole time slices, which inflates wall-clock figures without changing the work done.
-    """
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.process_time()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.process_time() - t0) / number)
-    return best
 
 
 def env_step_time(scenario: str, observation: str) -> float:

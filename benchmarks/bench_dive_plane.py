@@ -29,20 +29,15 @@ from collections.abc import Callable  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
+import timing  # noqa: E402
 
 import auv_envs  # noqa: E402, F401  (registers DivePlane-v0)
 import baselines  # noqa: E402
 
 
 def best_time(fn: Callable[[], object], number: int, repeats: int = 5) -> float:
-    """Best (smallest) mean time of ``number`` calls over ``repeats`` repeats [s]."""
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
+    """Best mean wall time of ``number`` calls over ``repeats`` repeats [s] (see timing.best_time)."""
+    return timing.best_time(fn, number, repeats, clock=time.perf_counter)
 
 
 def steps_per_second(env_id: str, n_steps: int = 20000, **kwargs: object) -> float:
