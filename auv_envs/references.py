@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -30,11 +30,6 @@ def _check_finite(obj: object) -> None:
     for name, value in vars(obj).items():  # the dataclass fields (cheaper than fields(): resets call this)
         if isinstance(value, float | int) and not math.isfinite(value):
             raise ValueError(f"{type(obj).__name__}.{name} must be finite, got {value!r}")
-
-
-def _uniform(rng: np.random.Generator, low: float, high: float) -> float:
-    """One draw uniform in [low, high): rng.uniform's distribution at a fifth of its cost per call."""
-    return low + (high - low) * rng.random()
 
 
 @dataclass(frozen=True)
@@ -63,7 +58,11 @@ class SetPoint:
             raise ValueError(f"SetPoint.ramp_cap must be > 0 or None, got {self.ramp_cap}")
 
     def sequence(self, n_steps: int, T: float) -> np.ndarray:
-        k = np.arange(n_steps + 1, dtype=float)
+        """``r(kT)`` for ``k = 0..n_steps``."""
+        return self.values(np.arange(n_steps + 1, dtype=float), T)
+
+    def values(self, k: np.ndarray, T: float) -> np.ndarray:
+        """``r(kT)`` at the sample indices ``k`` (float array; the fields may be arrays that broadcast)."""
         if self.ramp_step is None:
             s = 1.0
         elif self.ramp_cap is None:
@@ -94,7 +93,12 @@ class Sinusoid:
             raise ValueError(f"Sinusoid.ramp_rate must be > 0 or None, got {self.ramp_rate}")
 
     def sequence(self, n_steps: int, T: float) -> np.ndarray:
-        t = np.arange(n_steps + 1) * T
+        """``r(kT)`` for ``k = 0..n_steps``."""
+        return self.values(np.arange(n_steps + 1, dtype=float), T)
+
+    def values(self, k: np.ndarray, T: float) -> np.ndarray:
+        """``r(kT)`` at the sample indices ``k`` (float array; the fields may be arrays that broadcast)."""
+        t = k * T
         envelope = 1.0 if self.ramp_rate is None else 1.0 - np.exp(-self.ramp_rate * t)
         return self.amplitude * envelope * np.sin(self.angular_frequency * t + self.phase)
 
@@ -114,9 +118,14 @@ class Turn:
             raise ValueError("Turn.final must have the sign of Turn.rate")
 
     def sequence(self, n_steps: int, T: float) -> np.ndarray:
-        r = self.rate * np.arange(n_steps + 1) * T
+        """``r(kT)`` for ``k = 0..n_steps``."""
+        return self.values(np.arange(n_steps + 1, dtype=float), T)
+
+    def values(self, k: np.ndarray, T: float) -> np.ndarray:
+        """``r(kT)`` at the sample indices ``k`` (float array; the fields may be arrays that broadcast)."""
+        r = self.rate * k * T
         if self.final is not None:
-            r = np.clip(r, min(0.0, self.final), max(0.0, self.final))
+            r = np.clip(r, np.minimum(0.0, self.final), np.maximum(0.0, self.final))
         return r
 
 
@@ -125,9 +134,10 @@ class RandomCommand:
     """Randomized training commands: one of set point, sinusoid or turn per episode.
 
     Drawn from the environment's ``np_random`` at every reset (so ``reset(seed=...)``
-    reproduces it). Ranges: set-point target uniform in ``+-max_heading`` with rate in
-    ``rate_range``; sinusoid amplitude up to ``max_heading/2``, angular frequency in
-    ``frequency_range``, ramp rate in ``rate_range``; turn rate up to ``max_turn_rate``.
+    reproduces it), always :attr:`N_UNIFORMS` draws of ``rng.random()`` per command. Ranges:
+    set-point target uniform in ``+-max_heading`` with rate in ``rate_range``; sinusoid
+    amplitude in ``[0.1, 0.5] max_heading``, angular frequency in ``frequency_range``, ramp rate
+    in ``rate_range``; turn rate in ``[0.25, 1] max_turn_rate`` with a random sign.
     """
 
     max_heading: float = math.radians(60.0)
@@ -135,6 +145,8 @@ class RandomCommand:
     frequency_range: tuple[float, float] = (0.1, 1.0)
     max_turn_rate: float = math.radians(4.0)
     kinds: tuple[str, ...] = ("setpoint", "sinusoid", "turn")
+
+    N_UNIFORMS: ClassVar[int] = 4  # draws of rng.random() per sampled command
 
     def __post_init__(self) -> None:
         bad = sorted(set(self.kinds) - {"setpoint", "sinusoid", "turn"})
@@ -155,20 +167,39 @@ class RandomCommand:
         return bound
 
     def sample(self, rng: np.random.Generator) -> SetPoint | Sinusoid | Turn:
-        # Called at every reset (per row in the vector env): scalar draws via rng.random().
-        kind = self.kinds[int(rng.random() * len(self.kinds))]
-        if kind == "setpoint":
-            return SetPoint(
-                target=_uniform(rng, -self.max_heading, self.max_heading), rate=_uniform(rng, *self.rate_range)
-            )
-        if kind == "sinusoid":
-            return Sinusoid(
-                amplitude=_uniform(rng, 0.1, 0.5) * self.max_heading,
-                angular_frequency=_uniform(rng, *self.frequency_range),
-                ramp_rate=_uniform(rng, *self.rate_range),
-            )
-        sign = 1.0 if rng.random() < 0.5 else -1.0
-        return Turn(rate=_uniform(rng, 0.25, 1.0) * self.max_turn_rate * sign)
+        """One command from the next :attr:`N_UNIFORMS` draws of ``rng.random()``."""
+        return self.from_uniforms(rng.random(self.N_UNIFORMS))
+
+    def from_uniforms(self, u: np.ndarray) -> SetPoint | Sinusoid | Turn:
+        """The command that the :attr:`N_UNIFORMS` uniforms ``u`` in [0, 1) select (see :meth:`parameters`)."""
+        kind, values = self.parameters(np.asarray(u, dtype=float).reshape(1, self.N_UNIFORMS))
+        name = self.kinds[int(kind[0])]
+        return COMMAND_KINDS[name](**{field: float(v[0]) for field, v in values[name].items()})
+
+    def parameters(self, u: np.ndarray) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]]]:
+        """Commands of ``m`` episodes from uniforms ``u`` of shape ``(m, N_UNIFORMS)``, batched.
+
+        Returns the kind of each episode (index into :attr:`kinds`) and, for every kind, its
+        fields' values for all ``m`` rows (only the rows of that kind are meant). ``u[:, 0]``
+        picks the kind, ``u[:, 1:]`` the parameters (unused ones are still consumed, so every
+        episode takes the same number of draws: the vector env reads them from per-row streams).
+        Each value is ``low + (high - low) * u``, as ``rng.uniform`` computes it.
+        """
+        u0, u1, u2, u3 = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
+        kind = (u0 * len(self.kinds)).astype(np.intp)
+        mh = self.max_heading
+        r_lo, r_hi = self.rate_range
+        f_lo, f_hi = self.frequency_range
+        fields = {
+            "setpoint": lambda: {"target": -mh + (mh - -mh) * u1, "rate": r_lo + (r_hi - r_lo) * u2},
+            "sinusoid": lambda: {
+                "amplitude": (0.1 + (0.5 - 0.1) * u1) * mh,
+                "angular_frequency": f_lo + (f_hi - f_lo) * u2,
+                "ramp_rate": r_lo + (r_hi - r_lo) * u3,
+            },
+            "turn": lambda: {"rate": (0.25 + (1.0 - 0.25) * u2) * self.max_turn_rate * np.where(u1 < 0.5, 1.0, -1.0)},
+        }
+        return kind, {name: fields[name]() for name in self.kinds}
 
 
 Command = SetPoint | Sinusoid | Turn | RandomCommand

@@ -13,6 +13,7 @@ import auv_envs  # noqa: F401  (registers the environments)
 import baselines
 from auv_envs.references import SetPoint, Sinusoid, Turn
 from auv_envs.vector import BAUVYawVectorEnv, DivePlaneVectorEnv
+from auv_envs.vector import bauv_yaw as vector_bauv
 
 DEG = math.pi / 180
 N = 4
@@ -31,11 +32,17 @@ def assert_info_row(vec_info: dict, i: int, info: dict, where: str) -> None:
         )
 
 
-def run_against_singles(venv, singles, actions, mode: AutoresetMode) -> dict[str, int]:
-    """Step the vector env and the single envs (with Gymnasium's autoreset rule) side by side."""
+def run_against_singles(venv, singles, actions, mode: AutoresetMode, law=None) -> dict[str, int]:
+    """Step the vector env and the single envs (with Gymnasium's autoreset rule) side by side.
+
+    ``law``: if given, the action of each step is ``actions[t] + law(last vector observation)``.
+    """
     counts = {"terminated": 0, "truncated": 0}
     done = np.zeros(len(singles), dtype=bool)
+    obs = None
     for t, act in enumerate(actions):
+        if law is not None:
+            act = (act + law(obs)).astype(np.float32)
         obs, rew, term, trunc, info = venv.step(act)
         for i, env in enumerate(singles):
             where = f"step {t} row {i}"
@@ -116,6 +123,61 @@ def test_per_row_commands_plants_and_seed_list() -> None:
     # The observation bounds cover every row's command.
     highs = np.max([e.observation_space.high for e in singles], axis=0)
     np.testing.assert_array_equal(venv.single_observation_space.high, highs)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_long_episodes_cross_reference_chunks(mode: AutoresetMode) -> None:
+    # Episodes of 80 steps read r(kT) across several REFERENCE_CHUNK boundaries, some rows restart
+    # while others fetch their next chunk, and every command kind and option is evaluated.
+    commands = [
+        SetPoint(target=0.3, rate=0.5, delay=1, ramp_step=0.01, ramp_cap=None),
+        Sinusoid(amplitude=0.2, angular_frequency=0.7, ramp_rate=0.3, phase=0.2),
+        Turn(rate=-0.05, final=-0.2),
+        "random",
+    ]
+    kwargs = {"duration": 10.0, "max_heading_error": 3.0}
+    venv = BAUVYawVectorEnv(N, command=commands, autoreset_mode=mode, **kwargs)
+    singles = [gym.make("BAUVYaw-v0", command=c, **kwargs) for c in commands]
+    obs, _ = venv.reset(seed=[1, 2, 3, 4])
+    for env, s in zip(singles, [1, 2, 3, 4], strict=True):
+        env.reset(seed=s)
+    gain = np.sign(venv.nominal_model.sampled_data().gain) / venv.max_bias
+    state = {"obs": obs}
+
+    def heading_pd(last):  # keeps the open-loop unstable heading near the reference
+        o = state["obs"] if last is None else last
+        return np.clip(gain * (3.0 * (o[:, 3] - o[:, 2]) - 6.0 * o[:, 1]), -0.9, 0.9)[:, None]
+
+    steps = 2 * int(round(10.0 / venv.T)) + 5
+    assert steps > 4 * vector_bauv.REFERENCE_CHUNK
+    counts = run_against_singles(venv, singles, random_actions(steps, 0.05, seed=2), mode, law=heading_pd)
+    assert counts["truncated"] >= N and counts["terminated"] == 0, counts
+
+
+def test_uniform_streams_refill_keep_each_generators_order() -> None:
+    # Many short random episodes: each row's buffered draws run out and are refilled.
+    venv = BAUVYawVectorEnv(N, plant_uncertainty=0.3, duration=0.25, autoreset_mode="SameStep")
+    singles = [gym.make("BAUVYaw-v0", plant_uncertainty=0.3, duration=0.25) for _ in range(N)]
+    venv.reset(seed=50)
+    for i, env in enumerate(singles):
+        env.reset(seed=50 + i)
+    per_reset = 12 + 4  # plant factors, then the command
+    steps = 2 * vector_bauv.STREAM_BUFFER // per_reset * 2 + 3
+    run_against_singles(venv, singles, random_actions(steps, 0.3, seed=3), AutoresetMode.SAME_STEP)
+
+    streams = vector_bauv.UniformStreams(3, length=8)
+    streams.seed(0, 5)
+    streams.seed(2, 6)
+    got: dict[int, list[float]] = {0: [], 1: [], 2: []}
+    for rows, count in [([0, 2], 3), ([2], 5), ([0, 1, 2], 8), ([0], 2), ([0, 2], 7)]:
+        u = streams.draw(np.array(rows), count)
+        assert u.shape == (len(rows), count)
+        for j, i in enumerate(rows):
+            got[i].extend(u[j])
+    for i, seed in [(0, 5), (2, 6)]:
+        np.testing.assert_array_equal(got[i], np.random.default_rng(seed).random(len(got[i])))
+    with pytest.raises(ValueError, match=r"count must be in \[0, 8\]"):
+        streams.draw(np.array([0]), 9)
 
 
 @pytest.mark.parametrize(("env_id", "cls"), [("BAUVYaw-v0", BAUVYawVectorEnv), ("DivePlane-v0", DivePlaneVectorEnv)])

@@ -17,14 +17,22 @@ from auv_envs.models.bauv import (
     BAUVYawModel,
     IntersampleResponse,
     WaveDisturbance,
-    draw_plant_factors,
     perturb_parameters,
+    plant_factors_from_uniforms,
 )
 from auv_envs.references import RandomCommand, make_command, reference_output
 from auv_envs.rendering import Panel, render_panels
 from auv_envs.scenarios import Scenario, get_scenario
 
-__all__ = ["BAUVYawEnv", "draw_episode", "fin_mean_coefficients", "step_info", "step_outcome"]
+__all__ = [
+    "BAUVYawEnv",
+    "draw_episode",
+    "episode_draws",
+    "fin_mean_coefficients",
+    "step_info",
+    "step_outcome",
+    "true_plant_from_uniforms",
+]
 
 DEG = math.pi / 180.0
 OBSERVATION_MODES = ("state", "output")
@@ -416,6 +424,22 @@ _KEYWORDS = tuple(name for name in inspect.signature(BAUVYawEnv.__init__).parame
 # ---------------------------------------------------------------------- shared with the vector env
 # These run on Python floats (the single env) and on numpy arrays of rows (auv_envs.vector), so
 # both environments follow one rule and row i of the vector env reproduces a single env.
+def episode_draws(command: Any, plant_uncertainty: float) -> int:
+    """Number of ``rng.random()`` draws one reset takes: the plant factors (if ``p > 0``), then a
+    random command's :attr:`~auv_envs.references.RandomCommand.N_UNIFORMS`."""
+    plant = len(PLANT_FACTOR_NAMES) if plant_uncertainty > 0.0 else 0
+    return plant + (RandomCommand.N_UNIFORMS if isinstance(command, RandomCommand) else 0)
+
+
+def true_plant_from_uniforms(
+    u: np.ndarray, nominal_model: BAUVYawModel, plant_uncertainty: float, wave: WaveDisturbance | None
+) -> BAUVYawModel:
+    """The episode's true plant from the uniforms of its factors (:func:`plant_factors_from_uniforms`)."""
+    factors = plant_factors_from_uniforms(plant_uncertainty, u)
+    true_params = perturb_parameters(nominal_model.params, factors)
+    return BAUVYawModel(true_params, nominal_model.cycles_per_decision, wave)
+
+
 def draw_episode(
     rng: np.random.Generator,
     command: Any,
@@ -425,15 +449,15 @@ def draw_episode(
 ) -> tuple[BAUVYawModel | None, Any]:
     """The random draws of one reset, in this order: true-plant factors (if ``p > 0``), then the command.
 
-    Returns ``(true model or None if the plant is fixed, the episode's command)``.
+    One ``rng.random(episode_draws(...))`` call; the vector env reads the same numbers from
+    per-row streams. Returns ``(true model or None if the plant is fixed, the episode's command)``.
     """
+    u = rng.random(episode_draws(command, plant_uncertainty))
     model = None
     if plant_uncertainty > 0.0:
-        factors = draw_plant_factors(plant_uncertainty, rng)
-        true_params = perturb_parameters(nominal_model.params, factors)
-        model = BAUVYawModel(true_params, nominal_model.cycles_per_decision, wave)
+        model = true_plant_from_uniforms(u[: len(PLANT_FACTOR_NAMES)], nominal_model, plant_uncertainty, wave)
     if isinstance(command, RandomCommand):
-        command = command.sample(rng)
+        command = command.from_uniforms(u[-RandomCommand.N_UNIFORMS :])
     return model, command
 
 
@@ -452,7 +476,7 @@ def step_outcome(
 
     ``error`` is ``psi[(k+1)T] - y_m[(k+1)T]``, ``v``/``yaw_rate`` the new state, ``finite`` whether
     the new state is finite, ``steps_left`` = ``n_steps - (k+1)``. Floats (with ``finite`` a bool)
-    or arrays of rows.
+    or arrays of rows (``finite`` a bool array, or None: derived from the other arrays).
     """
     q = error / error_scale
     reward = -(q * q + bias_weight * action * action)
@@ -464,8 +488,14 @@ def step_outcome(
         if terminated:  # charge the remaining steps at the bound's cost: ending early never pays
             reward = (reward if finite else -bound * bound) - bound * bound * steps_left
         return reward, terminated
-    terminated = ~finite | (abs(error) > max_heading_error) | (abs(v) > MAX_SWAY_SPEED) | (abs(yaw_rate) > MAX_YAW_RATE)
+    # Arrays (``finite`` may be None): NaN fails every "<=", so these tests also end non-finite rows.
+    inside = (abs(error) <= max_heading_error) & (abs(v) <= MAX_SWAY_SPEED) & (abs(yaw_rate) <= MAX_YAW_RATE)
+    if finite is not None:
+        inside &= finite
+    terminated = ~inside
     if terminated.any():
+        if finite is None:
+            finite = np.isfinite(error) & np.isfinite(v) & np.isfinite(yaw_rate)
         reward = np.where(terminated, np.where(finite, reward, -bound * bound) - bound * bound * steps_left, reward)
     return reward, terminated
 

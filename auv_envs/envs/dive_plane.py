@@ -311,7 +311,9 @@ class DivePlaneEnv(gym.Env):
                     f"depth command sequence must have {self.n_steps + 1} finite entries within +-{MAX_DEPTH_COMMAND} m"
                 )
         self.episode_command = command
-        self._r = r.tolist()
+        r.flags.writeable = False
+        self.reference_sequence = r  # r(kT), k = 0..n_steps [m] (read by the vector env)
+        self._r = r.tolist()  # the scalar step indexes a list
         self._k = 0
         self._done = False
         self._w, self._q, self._z, self._theta = self.initial_state

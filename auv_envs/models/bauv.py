@@ -45,6 +45,7 @@ __all__ = [
     "intersample_response",
     "perturb_parameters",
     "draw_plant_factors",
+    "plant_factors_from_uniforms",
 ]
 
 HYDRODYNAMIC_COEFFICIENTS = ("Y_rdot", "Y_vdot", "Y_r", "Y_v", "N_rdot", "N_vdot", "N_r", "N_v")
@@ -477,11 +478,26 @@ def perturb_parameters(
 
 
 def draw_plant_factors(uncertainty: float, rng: np.random.Generator) -> dict[str, float]:
-    """Factors uniform in ``[1 - p, 1 + p]`` for every name of :data:`PLANT_FACTOR_NAMES`."""
+    """Factors uniform in ``[1 - p, 1 + p]`` for every name of :data:`PLANT_FACTOR_NAMES`.
+
+    Takes ``len(PLANT_FACTOR_NAMES)`` draws of ``rng.random()`` (the values ``rng.uniform``
+    would give, bit for bit).
+    """
+    _check_uncertainty(uncertainty)
+    return plant_factors_from_uniforms(uncertainty, rng.random(len(PLANT_FACTOR_NAMES)))
+
+
+def plant_factors_from_uniforms(uncertainty: float, u: np.ndarray) -> dict[str, float]:
+    """:func:`draw_plant_factors` from given uniforms ``u`` in [0, 1), one per factor name."""
+    _check_uncertainty(uncertainty)
+    low, high = 1.0 - uncertainty, 1.0 + uncertainty
+    draws = low + (high - low) * np.asarray(u, dtype=float)  # rng.uniform's formula
+    return dict(zip(PLANT_FACTOR_NAMES, (float(v) for v in draws), strict=True))
+
+
+def _check_uncertainty(uncertainty: float) -> None:
     if not (0.0 <= uncertainty < 1.0):
         raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
-    draws = rng.uniform(1.0 - uncertainty, 1.0 + uncertainty, size=len(PLANT_FACTOR_NAMES))
-    return dict(zip(PLANT_FACTOR_NAMES, (float(v) for v in draws), strict=True))
 
 
 class BAUVYawModel:

@@ -1,10 +1,10 @@
 """``BAUVYaw-v0`` as a native vector environment: all rows stepped by one set of NumPy operations.
 
 Row ``i`` is the single :class:`~auv_envs.envs.bauv_yaw.BAUVYawEnv` with the same settings and
-seed: the per-episode draws (:func:`~auv_envs.envs.bauv_yaw.draw_episode`), the reward and
-termination rule (:func:`~auv_envs.envs.bauv_yaw.step_outcome`) and the ``info`` layout
-(:func:`~auv_envs.envs.bauv_yaw.step_info`) are the single env's own functions; only the plant
-step is written for arrays (see :class:`BAUVYawVectorEnv`). ``tests/test_vector_env.py``
+seed: the per-episode draws (:func:`~auv_envs.envs.bauv_yaw.draw_episode`'s formulas), the
+reward and termination rule (:func:`~auv_envs.envs.bauv_yaw.step_outcome`) and the ``info``
+layout (:func:`~auv_envs.envs.bauv_yaw.step_info`) are the single env's own functions; only the
+plant step is written for arrays (see :class:`BAUVYawVectorEnv`). ``tests/test_vector_env.py``
 checks the trajectories against N single envs.
 """
 
@@ -26,16 +26,25 @@ from gymnasium.vector.utils import batch_space
 from auv_envs.envs.bauv_yaw import (
     SATURATION_THRESHOLD,
     BAUVYawEnv,
-    draw_episode,
+    episode_draws,
     fin_mean_coefficients,
     step_info,
     step_outcome,
+    true_plant_from_uniforms,
 )
-from auv_envs.models.bauv import BAUVYawModel, perturb_parameters
-from auv_envs.references import RandomCommand, make_command, reference_output
-from auv_envs.vector.common import NativeVectorEnv, parse_autoreset_mode, reset_request
+from auv_envs.models.bauv import PLANT_FACTOR_NAMES, BAUVYawModel, perturb_parameters
+from auv_envs.references import COMMAND_KINDS, RandomCommand, make_command
+from auv_envs.vector.common import NativeVectorEnv, cos_sin_from_half_angle, parse_autoreset_mode, reset_request
 
-__all__ = ["BAUVYawVectorEnv", "parse_autoreset_mode"]
+__all__ = ["BAUVYawVectorEnv", "UniformStreams", "parse_autoreset_mode"]
+
+#: Reference samples r(kT) computed per row at a time (at a reset, then every REFERENCE_CHUNK steps).
+REFERENCE_CHUNK = 32
+#: Uniform draws buffered per row (a reset takes at most 16).
+STREAM_BUFFER = 256
+# Rows of the state matrix z (one column per env): the observation is a slice of it.
+V, R, PSI, CMD, REF, BETA, ONE = range(7)
+INPUTS = (V, R, PSI, BETA, ONE)  # what the sampled-data maps act on
 
 
 class BAUVYawVectorEnv(NativeVectorEnv):
@@ -55,17 +64,23 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     |                   |              | or ``Disabled``; also in ``metadata["autoreset_mode"]``       |
     | max_episode_steps | None         | extra time limit in steps (as ``gym.make``'s ``TimeLimit``)  |
     | track_position    | True         | integrate the position X, Y (2.7) (``info``); False skips it |
-    |                   |              | (no ``X``/``Y`` in ``info``), about twice as fast            |
+    |                   |              | (no ``X``/``Y`` in ``info``), about a third faster           |
     | return_info       | True         | False: ``info`` is ``{}`` (with ``SameStep``: only           |
     |                   |              | ``final_obs``/``final_info = {}``), for loops that ignore it  |
 
-    Per-row randomness: each row owns a ``numpy`` Generator. ``reset(seed=s)`` seeds row ``i``
+    Per-row randomness: each row owns a ``numpy`` Generator, read through a buffer of its
+    ``random()`` draws (:class:`UniformStreams`) so that the rows resetting in a step draw in one
+    batched operation; the numbers are the generator's own stream, in order (the single env
+    takes the same ones, see :func:`~auv_envs.envs.bauv_yaw.draw_episode`). ``reset(seed=s)`` seeds row ``i``
     with ``s + i`` (Gymnasium's convention), ``reset(seed=[s_0, ..., s_{N-1}])`` with ``s_i``,
     ``None`` entries keep the row's generator. With ``plant_uncertainty = p > 0`` each row draws
     its own true plant at each of its resets, and ``"random"`` commands are drawn per row, exactly
     as the single env draws them from its ``np_random``: row ``i`` seeded ``s_i`` reproduces
     ``gym.make("BAUVYaw-v0", ...)`` reset with ``seed=s_i`` (same command, plant, trajectory, up
-    to floating-point round-off of the batched matrix products).
+    to floating-point round-off of the batched matrix products). Commands are stored per row as
+    parameters; the reference ``r(kT)`` is evaluated by the command class's own ``values``
+    formula :data:`REFERENCE_CHUNK` samples at a time, so a reset costs ``O(REFERENCE_CHUNK)``
+    per row, not ``O(n_steps)``.
 
     Autoreset (Gymnasium 1.x, https://farama.org/Vector-Autoreset-Mode):
 
@@ -158,6 +173,21 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self.single_action_space = base.action_space
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
+        # Rows that share a command setting draw their episodes together.
+        specs: dict[int, int] = {}
+        self._specs: list[Any] = []
+        self._spec_of_row = np.empty(n, dtype=np.intp)
+        for i, spec in enumerate(self.commands):
+            if id(spec) not in specs:
+                specs[id(spec)] = len(self._specs)
+                self._specs.append(spec)
+            self._spec_of_row[i] = specs[id(spec)]
+        self._spec_draws = [episode_draws(spec, self.plant_uncertainty) for spec in self._specs]
+        self._streams = UniformStreams(n)
+        self._table = CommandTable(n)
+        for i, spec in enumerate(self.commands):
+            if not isinstance(spec, RandomCommand):
+                self._table.assign_command(i, spec)
 
         # Per-row true plants: one shared coefficient column unless the plants differ per row.
         if per_row_plants:
@@ -173,96 +203,130 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         else:
             self.true_models = [base.true_model] * n
         self._per_row_plants = per_row_plants or self.plant_uncertainty > 0.0
-        P, W, extra = _plant_arrays(base.true_model)
+        P, W, fin_means = _plant_arrays(base.true_model)
         N = (P.shape[0] - 1) // 2
         # Without the position, only x[k+1] is needed: rows (psi, v, r) = the N = 1 layout.
-        self._plant_rows = slice(None) if self.track_position else np.array([N - 1, 2 * N - 1, 2 * N])
-        self._n_nodes = N if self.track_position else 1
-        P, W = P[self._plant_rows], W[self._plant_rows]
+        # With the position: the rows of _plant_arrays, then half the node headings (for tan(psi/2)).
+        # Without, only x[k+1] is needed: rows (psi, v, r) = the N = 1 layout.
+        self._plant_rows = np.r_[0 : 2 * N + 1, 0:N] if self.track_position else np.array([N - 1, 2 * N - 1, 2 * N])
+        self._row_scale = np.r_[np.ones(2 * N + 1), np.full(N, 0.5)][:, None] if self.track_position else 1.0
+        self._n_nodes = N = N if self.track_position else 1
+        P, W = P[self._plant_rows] * self._row_scale, W[self._plant_rows] * self._row_scale
         cols = n if self._per_row_plants else 1
-        self._P = np.repeat(P[:, :, None], cols, axis=2)  # (R, 5, cols): rows of [v, r, psi, beta, 1]
-        self._W = np.repeat(W[:, :, None], cols, axis=2)  # (R, 2, cols): rows of [sin, cos] (wave)
-        self._extra = np.repeat(extra[:, None], cols, axis=1)  # (5, cols): U, F0, F1, M0, M1
+        self._P = np.repeat(P[:, :, None], cols, axis=2)  # (rows, 7, cols): the maps on z's rows
+        self._W = np.repeat(W[:, :, None], cols, axis=2)  # (rows, 2, cols): on the wave's (sin, cos)
+        self._fin_means_rows = np.repeat(np.array(fin_means)[:, None], cols, axis=1)  # (4, cols)
+        self._U = base.true_model.params.U
         if per_row_plants:
             for i, model in enumerate(self.true_models):
                 self._set_plant(i, model)
-        self._P2 = self._P[:, :, 0]  # the shared (R, 5) matrix (used when not per row)
+        self._P2 = self._P[:, :, 0]  # the shared matrix (used when not per row)
         self._W2 = self._W[:, :, 0]
+        self._fin_means = fin_means if not self._per_row_plants else tuple(self._fin_means_rows)
         self._wave_omega = 2.0 * math.pi * self.wave.frequency if self.wave is not None else 0.0
-        self._node_step = self.T / self._n_nodes
 
-        # Per-row state. z = (v, r, psi, beta, 1) is the input of the batched affine map.
-        self._z = np.zeros((5, n))
-        self._z[4] = 1.0
-        self._cos = np.ones(n)  # cos/sin of the current heading, reused by the next step
-        self._sin = np.zeros(n)
-        self._X = np.zeros(n)
-        self._Y = np.zeros(n)
+        # Position (2.7): the single env's trapezoidal rule over the N nodes, as one matrix
+        # product per step. G holds, per row, cos psi, sin psi, v sin psi, v cos psi at the
+        # step's N nodes; with e_j the integrand (U cos psi - v sin psi, U sin psi + v cos psi)
+        # at node j, A accumulates h (e_1 + ... + e_N) from A = h e_0 / 2 at reset, and the
+        # position is A - h e_N / 2 (the trapezoid's half weights at both ends of every step).
+        h, U = self.T / N, self._U
+        self._half_step_start = np.array([[0.5 * h * U], [0.0]])  # h e_0 / 2 at psi = v = 0
+        M = np.zeros((4, 4 * N))
+        M[0, :N], M[0, 2 * N : 3 * N] = h * U, -h  # X: U cos psi - v sin psi
+        M[1, N : 2 * N], M[1, 3 * N :] = h * U, h  # Y: U sin psi + v cos psi
+        M[2, N - 1], M[2, 3 * N - 1] = -0.5 * h * U, 0.5 * h
+        M[3, 2 * N - 1], M[3, 4 * N - 1] = -0.5 * h * U, -0.5 * h
+        self._position_weights = M
+        self._G = np.zeros((4 * N, n))
+        self._A = np.repeat(self._half_step_start, n, axis=1)
+        self._XY = np.zeros((2, n))
+
+        # Per-row state: z = (v, r, psi, r_k, y_m_k, beta, 1) per column.
+        self._z = np.zeros((7, n))
+        self._z[ONE] = 1.0
+        self._obs_rows = slice(V, REF + 1) if self.observation_mode == "state" else slice(PSI, REF + 1)
         self._k = np.zeros(n, dtype=np.int64)
         self._done = np.zeros(n, dtype=bool)
         self._rows = np.arange(n)
-        self._offsets = self._rows * (self.n_steps + 1)
-        self._r = np.zeros((n, self.n_steps + 1))
-        self._ym = np.zeros((n, self.n_steps + 1))
-        self._rngs: list[np.random.Generator | None] = [None] * n
-        self.episode_commands: list[Any] = [None] * n
-        for i, spec in enumerate(self.commands):
-            if not isinstance(spec, RandomCommand):
-                self._load_command(i, spec)
+        self._all_rows = np.ones(n, dtype=bool)
+        self._all_rows.flags.writeable = False  # the shared "_key" mask of every info entry
+        # Reference chunks: r(kT) of row i at k = chunk start + column; z[CMD] = r_k.
+        self._chunk = np.zeros((n, REFERENCE_CHUNK))
+        self._column = np.zeros(n, dtype=np.intp)
+        self._chunk_base = self._rows * REFERENCE_CHUNK
+        self._refill_in = REFERENCE_CHUNK - 1  # steps until a row reads its chunk's last sample
 
     # ------------------------------------------------------------------ per-row episodes
+    @property
+    def episode_commands(self) -> list[Any]:
+        """The current episode's command of every row (command objects; None before the first reset)."""
+        return [
+            spec if not isinstance(spec, RandomCommand) else self._table.command(i)
+            for i, spec in enumerate(self.commands)
+        ]
+
     def _set_plant(self, i: int, model: BAUVYawModel) -> None:
-        P, W, extra = _plant_arrays(model)
-        self._P[:, :, i] = P[self._plant_rows]
-        self._W[:, :, i] = W[self._plant_rows]
-        self._extra[:, i] = extra
+        if model.params.U != self._U:
+            raise ValueError(f"all rows must share the forward speed U = {self._U} m/s, got {model.params.U}")
+        P, W, fin_means = _plant_arrays(model)
+        self._P[:, :, i] = P[self._plant_rows] * self._row_scale
+        self._W[:, :, i] = W[self._plant_rows] * self._row_scale
+        self._fin_means_rows[:, i] = fin_means
 
-    def _load_command(self, i: int, command: Any) -> None:
-        if command is not self.episode_commands[i]:
-            self._load_commands([i], [command])
+    def _begin_episodes(self, rows: np.ndarray, prefetch: np.ndarray | None = None) -> None:
+        """Draw and start a new episode in each of ``rows`` (the single env's reset, per row).
 
-    def _load_commands(self, rows: list[int], commands: list[Any]) -> None:
-        """Command and reference sequences of new episodes, one batched evaluation per command kind."""
-        groups: dict[tuple, list[int]] = {}
-        for j, c in enumerate(commands):
-            unset = tuple(name for name in _field_names(type(c)) if getattr(c, name) is None)
-            groups.setdefault((type(c), unset), []).append(j)
-        for members in groups.values():
-            idx = [rows[j] for j in members]
-            group = [commands[j] for j in members]
-            self._r[idx] = _sequences(group, self.n_steps, self.T)
-            for i, c in zip(idx, group, strict=True):
-                self.episode_commands[i] = c
-        # reference_output works along its first axis: y_m[k+1] = r[k] for every row at once.
-        self._ym[rows] = reference_output(self._r[rows].T).T
-
-    def _begin_episodes(self, rows: np.ndarray) -> None:
-        """Draw and start a new episode in each of ``rows`` (the single env's reset, per row)."""
-        new_rows, new_commands = [], []
-        for i in rows.tolist():
-            if self._rngs[i] is None:
-                self._rngs[i] = seeding.np_random()[0]
-            model, command = draw_episode(
-                self._rngs[i], self.commands[i], self.nominal_model, self.plant_uncertainty, self.wave
-            )
-            if model is not None:
-                self.true_models[i] = model
-                self._set_plant(i, model)
-            if command is not self.episode_commands[i]:
-                new_rows.append(i)
-                new_commands.append(command)
-        if new_rows:
-            self._load_commands(new_rows, new_commands)
-        self._z[:3, rows] = 0.0
-        self._z[3, rows] = 0.0
-        self._cos[rows] = 1.0
-        self._sin[rows] = 0.0
-        self._X = self._X.copy()  # arrays handed out in info stay unchanged
-        self._Y = self._Y.copy()
-        self._X[rows] = 0.0
-        self._Y[rows] = 0.0
+        ``prefetch``: rows whose reference chunk runs out at the next step (:meth:`_load_chunks`).
+        """
+        spec_ids = self._spec_of_row[rows]
+        groups = [(int(spec_ids[0]), rows)]
+        if len(self._specs) > 1 and not (spec_ids == spec_ids[0]).all():
+            groups = [(int(s), rows[spec_ids == s]) for s in np.unique(spec_ids)]
+        for sid, group in groups:
+            count = self._spec_draws[sid]
+            if count == 0:
+                continue
+            u = self._streams.draw(group, count)  # plant factors, then the command (draw_episode)
+            if self.plant_uncertainty > 0.0:
+                n_factors = len(PLANT_FACTOR_NAMES)
+                for j, i in enumerate(group.tolist()):
+                    model = true_plant_from_uniforms(
+                        u[j, :n_factors], self.nominal_model, self.plant_uncertainty, self.wave
+                    )
+                    self.true_models[i] = model
+                    self._set_plant(i, model)
+            spec = self._specs[sid]
+            if isinstance(spec, RandomCommand):
+                self._table.assign_random(spec, group, u[:, -RandomCommand.N_UNIFORMS :])
+        self._load_chunks(rows, prefetch)
+        z = self._z
+        z[:CMD, rows] = 0.0
+        z[CMD, rows] = self._chunk[rows, 0]
+        z[REF, rows] = 0.0  # y_m(0) = 0
+        z[BETA, rows] = 0.0
+        if self.track_position:
+            self._A[:, rows] = self._half_step_start
+            self._XY = self._XY.copy()  # arrays handed out in info stay unchanged
+            self._XY[:, rows] = 0.0
         self._k[rows] = 0
         self._done[rows] = False
+
+    def _load_chunks(self, rows: np.ndarray, prefetch: np.ndarray | None) -> None:
+        """Reference chunks: from k = 0 for the new episodes of ``rows``, from the next step's k
+        for ``prefetch`` (rows that read their chunk's last sample in this step), in one call."""
+        if prefetch is not None and len(prefetch):
+            prefetch = prefetch[~np.isin(prefetch, rows)]
+        if prefetch is None or not len(prefetch):
+            start = np.zeros(len(rows))
+        else:
+            start = np.concatenate((np.zeros(len(rows)), self._k[prefetch] + 1.0))
+            rows = np.concatenate((rows, prefetch))
+        self._chunk[rows] = self._table.evaluate(rows, start, self.T)
+        self._column[rows] = 0
+        if prefetch is not None and len(prefetch):
+            self._column[prefetch] = -1  # the next step reads column 0
+        self._refill_in = REFERENCE_CHUNK - 1 - int(self._column.max())
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -274,86 +338,84 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         rows = np.flatnonzero(mask)
         for i in rows.tolist():
             if seeds[i] is not None:
-                self._rngs[i] = seeding.np_random(seeds[i])[0]
+                self._streams.seed(i, seeds[i])
         self._begin_episodes(rows)
-        r_k = self._r.take(self._offsets + self._k)
-        ym_k = self._ym.take(self._offsets + self._k)
-        info = self._info(r_k, ym_k, np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
-        return self._observation(r_k, ym_k, bool(np.isfinite(self._z).all())), info
+        info = self._info(np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
+        return self._observation(check_finite=True), info
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
         resetting = self._rows_to_restart()
 
-        a = np.minimum(np.maximum(a, -1.0), 1.0)
+        np.maximum(a, -1.0, out=a)
+        np.minimum(a, 1.0, out=a)
         saturated = np.abs(a) >= SATURATION_THRESHOLD  # the single env's rule: the bias at its stop
         beta = a * self.max_bias
         z = self._z
-        z[3] = beta
-        k = self._k
+        z[BETA] = beta
         N = self._n_nodes
         # The true plant's exact maps (4.6) from x[k] to the N position nodes kT + jT/N (the last
-        # is x[k+1]): one (R, 5) affine map per row on z = (v, r, psi, beta, 1).
+        # is x[k+1]): one affine map per row on z = (v, r, psi, beta, 1).
         if self._per_row_plants:
             Y = np.einsum("rkn,kn->rn", self._P, z)
         else:
             Y = self._P2 @ z
         if self._wave_omega:
-            wt = self._wave_omega * (k * self.T)
+            wt = self._wave_omega * (self._k * self.T)
             s, c = np.sin(wt), np.cos(wt)
             if self._per_row_plants:
                 Y += self._W[:, 0] * s + self._W[:, 1] * c
             else:
                 Y += self._W2[:, 0:1] * s + self._W2[:, 1:2] * c
-        npsi, nv, nr = Y[N - 1], Y[2 * N - 1], Y[2 * N]
         if self.track_position:
-            # Position (2.7): the single env's trapezoidal rule over the N nodes, batched; the
-            # cos/sin of the heading at kT are the previous step's. (The N cos/sin pairs are
-            # most of the step's cost: track_position=False skips them.)
-            U = self._extra[0]
-            cj, sj = np.cos(Y[:N]), np.sin(Y[:N])
-            speeds = Y[N : 2 * N]
-            x_terms = U * cj - speeds * sj
-            y_terms = U * sj + speeds * cj
-            v = z[0]
-            x_rate = 0.5 * ((U * self._cos - v * self._sin) + x_terms[N - 1])
-            y_rate = 0.5 * ((U * self._sin + v * self._cos) + y_terms[N - 1])
-            for j in range(N - 1):
-                x_rate += x_terms[j]
-                y_rate += y_terms[j]
-            self._X = self._X + self._node_step * x_rate
-            self._Y = self._Y + self._node_step * y_rate
-            self._cos, self._sin = cj[N - 1], sj[N - 1]
-        z[:3] = (nv, nr, npsi)
-        self._k = k1 = k + 1
+            G = self._G  # cos psi, sin psi at the nodes from the rows of psi/2
+            cos_sin_from_half_angle(Y[2 * N + 1 :], G[:N], G[N : 2 * N])
+            np.multiply(Y[N : 2 * N], G[N : 2 * N], out=G[2 * N : 3 * N])
+            np.multiply(Y[N : 2 * N], G[:N], out=G[3 * N :])
+            dA = self._position_weights @ G
+            self._A += dA[:2]
+            self._XY = self._A + dA[2:]
+        z[V], z[R], z[PSI] = Y[2 * N - 1], Y[2 * N], Y[N - 1]
+        self._k += 1
+        k1 = self._k
 
-        r_k = self._r.take(self._offsets + k1)
-        ym_k = self._ym.take(self._offsets + k1)
-        finite = np.isfinite(npsi) & np.isfinite(nv) & np.isfinite(nr)
+        # Reference: y_m[k+1] = r[k] (W_m = 1/z), r[k+1] from the row's chunk.
+        z[REF] = z[CMD]
+        self._column += 1
+        self._chunk.take(self._chunk_base + self._column, out=z[CMD])
+        self._refill_in -= 1
+        prefetch = None  # loaded with this step's resets (one evaluation), or alone at the end
+        if self._refill_in <= 0:
+            prefetch = np.flatnonzero(self._column >= REFERENCE_CHUNK - 1)
+
+        npsi, nv, nr = z[PSI], z[V], z[R]
         reward, terminated = step_outcome(
-            npsi - ym_k,
+            npsi - z[REF],
             a,
             nv,
             nr,
-            finite,
+            None,
             self.n_steps - k1,
             self._error_scale,
             self._bias_weight,
             self._max_heading_error,
         )
-        truncated = ~terminated & (k1 >= self.n_steps)
+        any_terminated = bool(terminated.any())
+        truncated = k1 >= self.n_steps
         if self.max_episode_steps is not None:
             truncated |= k1 >= self.max_episode_steps
+        if any_terminated:
+            truncated &= ~terminated
         if resetting is not None:  # NextStep: these rows only reset in this step
-            self._begin_episodes(resetting)
+            self._begin_episodes(resetting, prefetch)
+            prefetch = None
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
             beta[resetting] = 0.0
             saturated[resetting] = False
-            r_k, ym_k = self._r.take(self._offsets + self._k), self._ym.take(self._offsets + self._k)
-        obs = self._observation(r_k, ym_k, finite.all())
-        info = self._info(r_k, ym_k, beta, saturated, None)
+        obs = self._observation(check_finite=any_terminated)
+        info = self._info(beta, saturated, None)
         done = terminated | truncated
         if done.any():
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
@@ -362,104 +424,193 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 for i in rows.tolist():
                     final_obs[i] = obs[i].copy()
                 final_info = {key: (done if key.startswith("_") else value) for key, value in info.items()}
-                self._begin_episodes(rows)
-                r_k, ym_k = self._r.take(self._offsets + self._k), self._ym.take(self._offsets + self._k)
-                obs = self._observation(r_k, ym_k, True)
+                self._begin_episodes(rows, prefetch)
+                prefetch = None
+                obs = self._observation(check_finite=False)
                 beta, saturated = beta.copy(), saturated.copy()  # final_info holds the old arrays
                 beta[rows] = 0.0
                 saturated[rows] = False
-                info = self._info(r_k, ym_k, beta, saturated, None)
+                info = self._info(beta, saturated, None)
                 info["final_obs"], info["_final_obs"] = final_obs, done
                 info["final_info"], info["_final_info"] = final_info, done
             else:
                 self._done = done
+        if prefetch is not None:
+            self._load_chunks(prefetch[:0], prefetch)
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ helpers
 
-    def _observation(self, r_k: np.ndarray, ym_k: np.ndarray, finite: bool) -> np.ndarray:
-        z = self._z
-        obs = np.empty((self.num_envs, len(self.observation_fields)), dtype=np.float32)
-        if self.observation_mode == "state":
-            obs[:, :3] = z[:3].T
-            obs[:, 3] = r_k
-            obs[:, 4] = ym_k
-        else:
-            obs[:, 0] = z[2]
-            obs[:, 1] = r_k
-            obs[:, 2] = ym_k
-        if not finite:  # only after a non-finite termination (as the single env)
+    def _observation(self, check_finite: bool) -> np.ndarray:
+        obs = np.ascontiguousarray(self._z[self._obs_rows].T, dtype=np.float32)
+        # Non-finite rows only after a non-finite termination (as the single env).
+        if check_finite and not np.isfinite(obs).all():
             obs = np.nan_to_num(obs, nan=0.0, posinf=np.finfo(np.float32).max, neginf=np.finfo(np.float32).min)
         return obs
 
-    def _info(
-        self, r_k: np.ndarray, ym_k: np.ndarray, beta: np.ndarray, saturated: np.ndarray, mask: np.ndarray | None
-    ) -> dict[str, Any]:
+    def _info(self, beta: np.ndarray, saturated: np.ndarray, mask: np.ndarray | None) -> dict[str, Any]:
         if not self.return_info:
             return {}
-        z, e, n = self._z, self._extra, self.num_envs
+        x = self._z[: REF + 1].copy()  # one copy; the entries are its (independent) rows
+        XY = self._XY
         info = step_info(
-            self._k * self.T, z[2].copy(), ym_k, r_k, beta, saturated, (e[1], e[2], e[3], e[4]), z[0].copy(),
-            z[1].copy(), self._X, self._Y,
-        )  # fmt: skip
+            self._k * self.T, x[PSI], x[REF], x[CMD], beta, saturated, self._fin_means, x[V], x[R], XY[0], XY[1]
+        )
         if not self.track_position:
             del info["X"], info["Y"]
-        if mask is None:
-            mask = np.ones(n, dtype=bool)
-        for key in list(info):
-            info[f"_{key}"] = mask
+        info.update(dict.fromkeys([f"_{key}" for key in info], self._all_rows if mask is None else mask))
         return info
 
     def close_extras(self, **kwargs: Any) -> None:
         self.single_env.close()
 
 
-def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(P (R, 5), W (R, 2), (U, F0, F1, M0, M1))`` of one true plant for the batched step.
+class UniformStreams:
+    """Per-row ``numpy`` Generators read through buffers of their ``random()`` draws.
+
+    ``draw(rows, count)`` returns the next ``count`` uniforms of every row in ``rows`` as one
+    ``(len(rows), count)`` array, refilling a row's buffer from its generator only when it runs
+    low. The numbers are each generator's own stream in order (``random(a)`` then ``random(b)``
+    gives the values of ``random(a + b)``), so a row reproduces a single env that draws from an
+    identically seeded generator. A row's generator is created (unseeded) on its first draw.
+    """
+
+    def __init__(self, n: int, length: int = STREAM_BUFFER) -> None:
+        self.generators: list[np.random.Generator | None] = [None] * n
+        self.length = length
+        self._buffer = np.empty((n, length))
+        self._position = np.full(n, length, dtype=np.intp)  # empty: filled on the first draw
+        self._offsets = np.arange(length)
+
+    def seed(self, i: int, seed: int) -> None:
+        """Give row ``i`` a new generator seeded with ``seed`` (as ``Env.reset(seed=...)``)."""
+        self.generators[i] = seeding.np_random(seed)[0]
+        self._position[i] = self.length
+
+    def draw(self, rows: np.ndarray, count: int) -> np.ndarray:
+        if not 0 <= count <= self.length:
+            raise ValueError(f"count must be in [0, {self.length}], got {count}")
+        position = self._position[rows]
+        for j in np.flatnonzero(position + count > self.length).tolist():
+            i, used = int(rows[j]), int(position[j])
+            generator = self.generators[i]
+            if generator is None:
+                generator = self.generators[i] = seeding.np_random()[0]
+            left = self.length - used
+            self._buffer[i, :left] = self._buffer[i, used:]
+            self._buffer[i, left:] = generator.random(used)
+            position[j] = 0
+        u = self._buffer[rows[:, None], position[:, None] + self._offsets[:count]]
+        self._position[rows] = position + count
+        return u
+
+
+class CommandTable:
+    """Per-row command parameters, for evaluating r(kT) of many rows with one formula call per kind.
+
+    Rows are grouped in families: a command class, the fields stored per row (floats) and the
+    fields that are the same constant for the family (``None`` or the class default). A family's
+    r(kT) is the class's own ``values`` formula called with the stored fields as columns.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.family = np.full(n, -1, dtype=np.intp)  # -1: no command yet (a random one before reset)
+        self._families: list[tuple[type, tuple[str, ...], dict[str, Any]]] = []
+        self._values: list[np.ndarray] = []  # per family: (stored fields, n)
+        self._ids: dict[tuple, int] = {}
+        self._random_families: dict[tuple[int, str], int] = {}
+
+    def _family_id(self, cls: type, stored: tuple[str, ...], constants: dict[str, Any]) -> int:
+        key = (cls, stored, tuple(sorted(constants.items())))
+        if key not in self._ids:
+            self._ids[key] = len(self._families)
+            self._families.append((cls, stored, constants))
+            self._values.append(np.zeros((len(stored), self.n)))
+        return self._ids[key]
+
+    def assign_command(self, i: int, command: Any) -> None:
+        """Row ``i`` runs the command object ``command`` (SetPoint, Sinusoid or Turn)."""
+        names = _field_names(type(command))
+        stored = tuple(name for name in names if getattr(command, name) is not None)
+        fid = self._family_id(type(command), stored, {name: None for name in names if name not in stored})
+        self.family[i] = fid
+        self._values[fid][:, i] = [getattr(command, name) for name in stored]
+
+    def assign_random(self, spec: RandomCommand, rows: np.ndarray, u: np.ndarray) -> None:
+        """Rows ``rows`` run the commands ``spec`` draws from the uniforms ``u`` (one row each)."""
+        kinds, values = spec.parameters(u)
+        for index, name in enumerate(spec.kinds):
+            members = rows[kinds == index]
+            if not len(members):
+                continue
+            fid = self._random_families.get((id(spec), name))
+            if fid is None:
+                cls = COMMAND_KINDS[name]
+                stored = tuple(values[name])
+                defaults = {f.name: f.default for f in dataclasses.fields(cls) if f.name not in stored}
+                fid = self._random_families[(id(spec), name)] = self._family_id(cls, stored, defaults)
+            self.family[members] = fid
+            table = self._values[fid]
+            for j, field in enumerate(values[name].values()):
+                table[j, members] = field[kinds == index]
+
+    def command(self, i: int) -> Any:
+        """Row ``i``'s command as an object (equal to the one the single env builds), or None."""
+        fid = int(self.family[i])
+        if fid < 0:
+            return None
+        cls, stored, constants = self._families[fid]
+        stored_values = {name: float(self._values[fid][j, i]) for j, name in enumerate(stored)}
+        return cls(**stored_values, **{k: v for k, v in constants.items() if v is None})
+
+    def evaluate(self, rows: np.ndarray, start: np.ndarray, T: float) -> np.ndarray:
+        """``r(kT)`` for ``k = start + 0..REFERENCE_CHUNK-1`` of every row in ``rows``."""
+        out = np.empty((len(rows), REFERENCE_CHUNK))
+        if not len(rows):
+            return out
+        fams = self.family[rows]
+        groups: list[tuple[int, Any]] = [(int(fams[0]), slice(None))]
+        if len(self._families) > 1:
+            counts = np.bincount(fams, minlength=len(self._families))
+            if counts[fams[0]] != len(rows):
+                groups = [(f, np.flatnonzero(fams == f)) for f in np.flatnonzero(counts).tolist()]
+        steps = np.arange(REFERENCE_CHUNK, dtype=float)
+        for fid, sel in groups:
+            cls, stored, constants = self._families[fid]
+            values = self._values[fid][:, rows[sel]]
+            fields = {name: values[j][:, None] for j, name in enumerate(stored)}
+            k = start[sel][:, None] + steps
+            out[sel] = cls.values(SimpleNamespace(**constants, **fields), k, T)
+        return out
+
+
+def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
+    """``(P (R, 7), W (R, 2), fin means (F0, F1, M0, M1))`` of one true plant for the batched step.
 
     Rows of ``P``/``W``: heading at the N position nodes ``kT + jT/N`` (j = 1..N, the last is
     the next sample), sway speed at the same nodes, then the next yaw rate; columns of ``P``
-    act on ``(v, r, psi, beta, 1)`` (the exact sampled-data map (4.6) and
-    ``SampledDataModel.node_maps``), of ``W`` on the wave oscillator ``(sin, cos)``.
+    act on the rows of z (the exact sampled-data map (4.6) and ``SampledDataModel.node_maps``
+    on ``(v, r, psi, beta, 1)``, zero on the reference rows), of ``W`` on the wave oscillator
+    ``(sin, cos)``.
     """
     sd = model.sampled_data()
     maps = [*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)]
     N = len(maps)
-    P = np.empty((2 * N + 1, 5))
+    P5 = np.empty((2 * N + 1, 5))
     W = np.empty((2 * N + 1, 2))
     for j, (A, B, d, E) in enumerate(maps):
-        P[j] = (*A[2], B[2], d[2])
+        P5[j] = (*A[2], B[2], d[2])
         W[j] = E[2]
-        P[N + j] = (*A[0], B[0], d[0])
+        P5[N + j] = (*A[0], B[0], d[0])
         W[N + j] = E[0]
-    P[2 * N] = (*sd.Ad[1], sd.Bd[1], sd.du[1])
+    P5[2 * N] = (*sd.Ad[1], sd.Bd[1], sd.du[1])
     W[2 * N] = sd.Ew[1]
-    extra = np.array((model.params.U, *fin_mean_coefficients(model.params)))
-    return P, W, extra
+    P = np.zeros((2 * N + 1, 7))
+    P[:, list(INPUTS)] = P5
+    return P, W, fin_mean_coefficients(model.params)
 
 
 @functools.cache
 def _field_names(cls: type) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(cls))
-
-
-def _sequences(commands: list[Any], n_steps: int, T: float) -> np.ndarray:
-    """``(m, n_steps + 1)`` command sequences of m commands of one kind, by one batched call.
-
-    Calls the command class's own ``sequence`` with the fields stacked as ``(m, 1)`` columns (its
-    formulas broadcast over them), so the per-kind formulas stay in ``auv_envs.references``;
-    falls back to one call per command if the result is not exactly the first command's own.
-    """
-    first = commands[0]
-    if len(commands) > 1:
-        names = _field_names(type(first))
-        columns = {name: np.array([getattr(c, name) for c in commands])[:, None] for name in names}
-        columns.update({name: None for name in names if getattr(first, name) is None})
-        try:
-            out = type(first).sequence(SimpleNamespace(**columns), n_steps, T)
-        except (TypeError, ValueError):
-            out = None
-        if out is not None and out.shape == (len(commands), n_steps + 1):
-            if np.array_equal(out[0], first.sequence(n_steps, T)):
-                return out
-    return np.array([c.sequence(n_steps, T) for c in commands])

@@ -23,7 +23,7 @@ from gymnasium.vector.utils import batch_space
 from auv_envs.envs import dive_plane as single
 from auv_envs.envs.dive_plane import DivePlaneEnv
 from auv_envs.models.remus import FEATURES, N_COEFFICIENTS
-from auv_envs.vector.common import NativeVectorEnv, reset_request
+from auv_envs.vector.common import NativeVectorEnv, cos_sin_from_half_angle, reset_request
 
 __all__ = ["DivePlaneVectorEnv"]
 
@@ -96,7 +96,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._k = np.zeros(n, dtype=np.int64)
         self._done = np.zeros(n, dtype=bool)
         self._offsets = np.arange(n) * (self.n_steps + 1)
-        self._r = np.array([env._r for env in self.row_envs])
+        self._r = np.array([env.reference_sequence for env in self.row_envs])
 
     # ------------------------------------------------------------------ per-row episodes
     def _begin_episodes(self, rows: np.ndarray, seeds: Sequence[int | None] | None = None) -> None:
@@ -107,8 +107,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             if self._per_row_plants:
                 self._C[i] = env._c
                 self._U[i] = env._U
-            command = env.episode_command  # a number is a constant depth (as the single env's np.full)
-            self._r[i] = command if isinstance(command, int | float) else env._r
+            self._r[i] = env.reference_sequence
             self._state[:, i] = (env._w, env._q, env._z, env._theta)
         th = self._state[3, rows]
         self._cos_th[rows] = np.cos(th)
@@ -143,7 +142,8 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         new = self._rk4(x, delta)
         w, q, z, th = new
         U = self._U
-        cos_th, sin_th = np.cos(th), np.sin(th)
+        cos_th, sin_th = np.empty_like(th), np.empty_like(th)
+        cos_sin_from_half_angle(0.5 * th, cos_th, sin_th)
         # Earth-fixed horizontal speed U cos(theta) + w sin(theta), trapezoidal rule (diagnostic).
         self._X = self._X + 0.5 * self.T * (U * self._cos_th + w0 * self._sin_th + U * cos_th + w * sin_th)
         self._cos_th, self._sin_th = cos_th, sin_th
@@ -215,19 +215,19 @@ class DivePlaneVectorEnv(NativeVectorEnv):
 
         def rates(s: np.ndarray) -> np.ndarray:
             w, q, th = s[0], s[1], s[3]
-            phi[0], phi[1] = w, q
-            np.multiply(w, np.abs(w), out=phi[2])
-            np.multiply(q, np.abs(q), out=phi[3])
+            phi[0:2] = s[0:2]  # w, q
+            np.abs(s[0:2], out=phi[2:4])
+            phi[2:4] *= s[0:2]  # w|w|, q|q|
             np.multiply(q, q, out=phi[4])
             np.multiply(w, q, out=phi[5])
-            np.cos(th, out=phi[6])
-            np.sin(th, out=phi[7])
+            cos_sin_from_half_angle(0.5 * th, phi[6], phi[7])
             k = np.empty((4, n))
             if self._per_row_plants:
                 k[:2] = np.einsum("rkn,kn->rn", M, phi)
             else:
                 np.matmul(M, phi, out=k[:2])
-            k[2] = w * phi[6] - U * phi[7]
+            np.multiply(w, phi[6], out=k[2])
+            k[2] -= U * phi[7]
             k[3] = q
             return k
 
