@@ -170,11 +170,11 @@ class RandomCommand:
         """One command from the next :attr:`N_UNIFORMS` draws of ``rng.random()``."""
         return self.from_uniforms(rng.random(self.N_UNIFORMS))
 
-    def from_uniforms(self, u: np.ndarray) -> SetPoint | Sinusoid | Turn:
+    def from_uniforms(self, u: Any) -> SetPoint | Sinusoid | Turn:
         """The command that the :attr:`N_UNIFORMS` uniforms ``u`` in [0, 1) select (see :meth:`parameters`)."""
-        kind, values = self.parameters(np.asarray(u, dtype=float).reshape(1, self.N_UNIFORMS))
-        name = self.kinds[int(kind[0])]
-        return COMMAND_KINDS[name](**{field: float(v[0]) for field, v in values[name].items()})
+        u0, u1, u2, u3 = (float(v) for v in np.asarray(u, dtype=float).reshape(self.N_UNIFORMS))
+        name = self.kinds[int(u0 * len(self.kinds))]
+        return COMMAND_KINDS[name](**self._fields(name, u1, u2, u3))
 
     def parameters(self, u: np.ndarray) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]]]:
         """Commands of ``m`` episodes from uniforms ``u`` of shape ``(m, N_UNIFORMS)``, batched.
@@ -183,23 +183,26 @@ class RandomCommand:
         fields' values for all ``m`` rows (only the rows of that kind are meant). ``u[:, 0]``
         picks the kind, ``u[:, 1:]`` the parameters (unused ones are still consumed, so every
         episode takes the same number of draws: the vector env reads them from per-row streams).
-        Each value is ``low + (high - low) * u``, as ``rng.uniform`` computes it.
+        The values are those of :meth:`from_uniforms`, bit for bit (one formula, :meth:`_fields`).
         """
-        u0, u1, u2, u3 = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
-        kind = (u0 * len(self.kinds)).astype(np.intp)
+        kind = (u[:, 0] * len(self.kinds)).astype(np.intp)
+        return kind, {name: self._fields(name, u[:, 1], u[:, 2], u[:, 3]) for name in self.kinds}
+
+    def _fields(self, name: str, u1: Any, u2: Any, u3: Any) -> dict[str, Any]:
+        """One kind's fields from uniforms (floats or arrays): ``low + (high - low) u`` as ``rng.uniform``."""
         mh = self.max_heading
         r_lo, r_hi = self.rate_range
-        f_lo, f_hi = self.frequency_range
-        fields = {
-            "setpoint": lambda: {"target": -mh + (mh - -mh) * u1, "rate": r_lo + (r_hi - r_lo) * u2},
-            "sinusoid": lambda: {
+        if name == "setpoint":
+            return {"target": -mh + (mh - -mh) * u1, "rate": r_lo + (r_hi - r_lo) * u2}
+        if name == "sinusoid":
+            f_lo, f_hi = self.frequency_range
+            return {
                 "amplitude": (0.1 + (0.5 - 0.1) * u1) * mh,
                 "angular_frequency": f_lo + (f_hi - f_lo) * u2,
                 "ramp_rate": r_lo + (r_hi - r_lo) * u3,
-            },
-            "turn": lambda: {"rate": (0.25 + (1.0 - 0.25) * u2) * self.max_turn_rate * np.where(u1 < 0.5, 1.0, -1.0)},
-        }
-        return kind, {name: fields[name]() for name in self.kinds}
+            }
+        sign = 1.0 - 2.0 * (u1 >= 0.5)  # +1 below 0.5, -1 above (floats and arrays alike)
+        return {"rate": (0.25 + (1.0 - 0.25) * u2) * self.max_turn_rate * sign}
 
 
 Command = SetPoint | Sinusoid | Turn | RandomCommand

@@ -14,7 +14,7 @@ import scipy.integrate
 
 import auv_envs  # noqa: F401  (registers the environments)
 from auv_envs.envs.bauv_yaw import BAUVYawEnv
-from auv_envs.references import SetPoint, Sinusoid, Turn
+from auv_envs.references import COMMAND_KINDS, RandomCommand, SetPoint, Sinusoid, Turn
 from auv_envs.scenarios import scenario_names
 
 DEG = math.pi / 180
@@ -134,6 +134,28 @@ def test_reset_with_seed_reproduces_randomized_episodes_bit_for_bit() -> None:
     again = run(env, actions, seed=7)
     for sa, sb in zip(first, again, strict=True):
         np.testing.assert_array_equal(sa[0], sb[0])
+
+
+def test_random_command_draws_batched_equal_one_at_a_time_and_cover_the_ranges() -> None:
+    # The vector env draws m commands at once (parameters), the single env one (sample): same values.
+    spec = RandomCommand()
+    u = np.random.default_rng(1).random((3000, RandomCommand.N_UNIFORMS))
+    kinds, fields = spec.parameters(u)
+    seen = set()
+    for i in range(len(u)):
+        command = spec.from_uniforms(u[i])
+        name = spec.kinds[kinds[i]]
+        assert type(command) is COMMAND_KINDS[name]
+        assert all(getattr(command, f) == v[i] for f, v in fields[name].items()), (i, command)
+        seen.add(name)
+    assert seen == set(spec.kinds)
+    target, turn = fields["setpoint"]["target"], fields["turn"]["rate"]
+    assert np.all(np.abs(target) <= spec.max_heading) and target.min() < 0 < target.max()
+    assert np.all(np.abs(turn) <= spec.max_turn_rate) and turn.min() < 0 < turn.max()
+    # sample() takes exactly N_UNIFORMS draws of rng.random().
+    rng, twin = np.random.default_rng(5), np.random.default_rng(5)
+    assert spec.sample(rng) == spec.from_uniforms(twin.random(RandomCommand.N_UNIFORMS))
+    assert rng.random() == twin.random()
 
 
 def test_plant_uncertainty_perturbs_true_plant_not_nominal_model() -> None:

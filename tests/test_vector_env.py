@@ -216,6 +216,8 @@ def test_return_info_false_gives_the_same_trajectories_without_info(env_id: str)
     bare = gym.make_vec(env_id, num_envs=N, autoreset_mode="SameStep", duration=1.0, return_info=False)
     np.testing.assert_array_equal(full.reset(seed=1)[0], bare.reset(seed=1)[0])
     assert bare.reset(seed=1)[1] == {}
+    if env_id == "BAUVYaw-v0":  # without info, nothing shows X, Y: the position integral is skipped
+        assert full.track_position and not bare.track_position
     for act in random_actions(int(round(1.0 / full.T)), 0.5):
         o1, r1, te1, tr1, info1 = full.step(act)
         o2, r2, te2, tr2, info2 = bare.step(act)

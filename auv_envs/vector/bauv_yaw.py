@@ -64,7 +64,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     |                   |              | or ``Disabled``; also in ``metadata["autoreset_mode"]``       |
     | max_episode_steps | None         | extra time limit in steps (as ``gym.make``'s ``TimeLimit``)  |
     | track_position    | True         | integrate the position X, Y (2.7) (``info``); False skips it |
-    |                   |              | (no ``X``/``Y`` in ``info``), about a third faster           |
+    |                   |              | (no ``X``/``Y`` in ``info``), about a third faster; also     |
+    |                   |              | skipped with ``return_info=False`` (nothing would show it)   |
     | return_info       | True         | False: ``info`` is ``{}`` (with ``SameStep``: only           |
     |                   |              | ``final_obs``/``final_info = {}``), for loops that ignore it  |
 
@@ -127,7 +128,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         n = self._configure(num_envs, autoreset_mode, max_episode_steps, return_info, render_mode)
         if not isinstance(track_position, bool | np.bool_):
             raise TypeError(f"track_position must be a bool, got {track_position!r}")
-        self.track_position = bool(track_position)
+        # X, Y are only reported in info: without info there is nothing to integrate them for.
+        self.track_position = bool(track_position) and self.return_info
 
         per_row_commands = isinstance(command, list | tuple)
         per_row_plants = isinstance(plant_factors, list | tuple)
@@ -315,8 +317,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     def _load_chunks(self, rows: np.ndarray, prefetch: np.ndarray | None) -> None:
         """Reference chunks: from k = 0 for the new episodes of ``rows``, from the next step's k
         for ``prefetch`` (rows that read their chunk's last sample in this step), in one call."""
-        if prefetch is not None and len(prefetch):
-            prefetch = prefetch[~np.isin(prefetch, rows)]
+        if prefetch is not None and len(prefetch) and len(rows):
+            new_episode = np.zeros(self.num_envs, dtype=bool)
+            new_episode[rows] = True
+            prefetch = prefetch[~new_episode[prefetch]]
         if prefetch is None or not len(prefetch):
             start = np.zeros(len(rows))
         else:
