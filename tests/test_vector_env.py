@@ -14,6 +14,7 @@ import baselines
 from auv_envs.references import SetPoint, Sinusoid, Turn
 from auv_envs.vector import BAUVYawVectorEnv, DivePlaneVectorEnv
 from auv_envs.vector import bauv_yaw as vector_bauv
+from auv_envs.vector import common as vector_common
 
 DEG = math.pi / 180
 N = 4
@@ -83,6 +84,7 @@ def random_actions(n_steps: int, scale: float | np.ndarray, seed: int = 0) -> li
         # random plants, speeds and depth commands per row and episode
         ("DivePlane-v0", {"plant_uncertainty": 0.3, "speed": (1.0, 2.5), "duration": 3.0, "max_depth_error": 0.5}),
         ("DivePlane-v0", {"scenario": "ch3-A3", "duration": 2.0}),
+        ("DivePlane-v0", {"depth": {"kind": "sinusoid", "amplitude": 2.0, "angular_frequency": 3.0}, "duration": 2.0}),
     ],
 )
 def test_trajectories_equal_single_envs_across_autoresets(mode: AutoresetMode, env_id: str, kwargs: dict) -> None:
@@ -162,10 +164,10 @@ def test_uniform_streams_refill_keep_each_generators_order() -> None:
     for i, env in enumerate(singles):
         env.reset(seed=50 + i)
     per_reset = 12 + 4  # plant factors, then the command
-    steps = 2 * vector_bauv.STREAM_BUFFER // per_reset * 2 + 3
+    steps = 2 * vector_common.STREAM_BUFFER // per_reset * 2 + 3
     run_against_singles(venv, singles, random_actions(steps, 0.3, seed=3), AutoresetMode.SAME_STEP)
 
-    streams = vector_bauv.UniformStreams(3, length=8)
+    streams = vector_common.UniformStreams(3, length=8)
     streams.seed(0, 5)
     streams.seed(2, 6)
     got: dict[int, list[float]] = {0: [], 1: [], 2: []}

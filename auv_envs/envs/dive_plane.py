@@ -16,7 +16,7 @@ from auv_envs.models.remus import (
     PARAMETER_SETS,
     RemusDivePlaneModel,
     RemusParameters,
-    draw_coefficient_factors,
+    coefficient_factors_from_uniforms,
     dynamics_coefficients,
     perturb_parameters,
     remus_parameters,
@@ -26,7 +26,7 @@ from auv_envs.references import make_command
 from auv_envs.rendering import Panel, render_panels
 from auv_envs.scenarios import Scenario, get_scenario
 
-__all__ = ["DivePlaneEnv"]
+__all__ = ["DivePlaneEnv", "episode_draws", "episode_from_uniforms"]
 
 DEG = math.pi / 180.0
 OBSERVATION_FIELDS = ("w", "q", "z", "theta", "z_ref", "U")
@@ -159,7 +159,9 @@ class DivePlaneEnv(gym.Env):
     ``coefficients_at``). The true plant is never exposed to policies. ``info`` holds ``time``
     [s], ``z``, ``reference`` (z_r), ``error`` [m], ``fin_angle`` [rad], ``fin_angle_deg``
     [deg], ``fin_saturated``, ``w`` [m/s], ``q`` [rad/s], ``theta`` [rad], ``U`` [m/s] and ``X``
-    [m] (earth-fixed horizontal distance, trapezoidal rule).
+    [m] (earth-fixed horizontal distance, trapezoidal rule). After a reset,
+    ``episode_command`` is the episode's depth command and ``reference_sequence`` its
+    read-only samples ``z_r(kT)``, k = 0..n_steps [m].
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -325,20 +327,14 @@ class DivePlaneEnv(gym.Env):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"DivePlane-v0 reset takes no options, got {sorted(options)}")
-        params = self._fixed_true_params
-        if self.plant_uncertainty > 0.0:
-            factors = draw_coefficient_factors(self.plant_uncertainty, self.np_random)
-            params = perturb_parameters(self.nominal_model.params, factors)
+        u = self.np_random.random((1, episode_draws(self.plant_uncertainty, self.speed_range, self.command)))
+        params, U, depth = episode_from_uniforms(u, self)
         lo, hi = self.speed_range
-        U = float(self.np_random.uniform(lo, hi)) if hi > lo else lo
         if self.plant_uncertainty > 0.0 or hi > lo:  # a new true plant per episode
-            self.true_model = RemusDivePlaneModel(params.replace(U=U))
-            self._load_plant(params, U)
-        if isinstance(self.command, str):  # "random"
-            command: Any = float(self.np_random.uniform(-self.depth_range, self.depth_range))
-        else:
-            command = self.command
-        self._start_episode(command)
+            true_params = self._fixed_true_params if params is None else params[0]
+            self.true_model = RemusDivePlaneModel(true_params.replace(U=float(U[0])))
+            self._load_plant(true_params, float(U[0]))
+        self._start_episode(self.command if depth is None else float(depth[0]))
         return self._observation(), self._info(0.0, False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -432,6 +428,45 @@ def _speed_range(speed: Any) -> tuple[float, float]:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi <= MAX_SPEED):
         raise ValueError(f"speed must satisfy 0 < low <= high <= {MAX_SPEED} (m/s), got {speed!r}")
     return lo, hi
+
+
+# ---------------------------------------------------------------------- shared with the vector env
+def episode_draws(plant_uncertainty: float, speed_range: tuple[float, float], command: Any) -> int:
+    """Number of ``rng.random()`` draws one reset takes, in this order: the 14 coefficient
+    factors (if ``plant_uncertainty > 0``), the speed (if the range is not a point), the depth
+    (``depth="random"``)."""
+    lo, hi = speed_range
+    factors = len(HYDRODYNAMIC_COEFFICIENTS) if plant_uncertainty > 0.0 else 0
+    return factors + (1 if hi > lo else 0) + (1 if isinstance(command, str) else 0)
+
+
+def episode_from_uniforms(
+    u: np.ndarray, env: DivePlaneEnv
+) -> tuple[list[RemusParameters] | None, np.ndarray, np.ndarray | None]:
+    """Episodes of ``env``'s settings from the :func:`episode_draws` uniforms ``u``, shape
+    ``(m, count)`` (one row per episode; values ``low + (high - low) u``, as ``rng.uniform``).
+
+    Returns the true parameters per episode (None: the fixed true plant), the speeds U [m/s]
+    ``(m,)`` and, for ``depth="random"``, the constant depth commands [m] ``(m,)`` (else None).
+    """
+    j = 0
+    params = None
+    if env.plant_uncertainty > 0.0:
+        j = len(HYDRODYNAMIC_COEFFICIENTS)
+        params = [
+            perturb_parameters(env.nominal_model.params, coefficient_factors_from_uniforms(env.plant_uncertainty, row))
+            for row in u[:, :j]
+        ]
+    lo, hi = env.speed_range
+    U = np.full(len(u), lo)
+    if hi > lo:
+        U = lo + (hi - lo) * u[:, j]
+        j += 1
+    depth = None
+    if isinstance(env.command, str):  # "random": a constant depth per episode
+        d = env.depth_range
+        depth = -d + (d - -d) * u[:, j]
+    return params, U, depth
 
 
 def _depth_command(depth: Any) -> Any:

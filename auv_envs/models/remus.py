@@ -46,6 +46,7 @@ __all__ = [
     "remus_parameters",
     "perturb_parameters",
     "draw_coefficient_factors",
+    "coefficient_factors_from_uniforms",
     "mass_matrix",
     "force_matrix",
     "dynamics_coefficients",
@@ -227,11 +228,25 @@ def perturb_parameters(
 
 
 def draw_coefficient_factors(uncertainty: float, rng: np.random.Generator) -> dict[str, float]:
-    """Factors ``p_a/p*`` uniform in ``[1 - u, 1 + u]`` for the 14 hydrodynamic coefficients."""
+    """Factors ``p_a/p*`` uniform in ``[1 - u, 1 + u]`` for the 14 hydrodynamic coefficients.
+
+    Takes 14 draws of ``rng.random()`` (the values ``rng.uniform`` would give, bit for bit).
+    """
+    _check_uncertainty(uncertainty)
+    return coefficient_factors_from_uniforms(uncertainty, rng.random(len(HYDRODYNAMIC_COEFFICIENTS)))
+
+
+def coefficient_factors_from_uniforms(uncertainty: float, u: np.ndarray) -> dict[str, float]:
+    """:func:`draw_coefficient_factors` from given uniforms ``u`` in [0, 1), one per coefficient."""
+    _check_uncertainty(uncertainty)
+    low, high = 1.0 - uncertainty, 1.0 + uncertainty
+    draws = low + (high - low) * np.asarray(u, dtype=float)  # rng.uniform's formula
+    return dict(zip(HYDRODYNAMIC_COEFFICIENTS, (float(v) for v in draws), strict=True))
+
+
+def _check_uncertainty(uncertainty: float) -> None:
     if not (0.0 <= uncertainty < 1.0):
         raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
-    draws = rng.uniform(1.0 - uncertainty, 1.0 + uncertainty, size=len(HYDRODYNAMIC_COEFFICIENTS))
-    return dict(zip(HYDRODYNAMIC_COEFFICIENTS, (float(v) for v in draws), strict=True))
 
 
 # ----------------------------------------------------------------------------- matrices

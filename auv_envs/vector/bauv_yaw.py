@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
@@ -34,14 +33,18 @@ from auv_envs.envs.bauv_yaw import (
 )
 from auv_envs.models.bauv import PLANT_FACTOR_NAMES, BAUVYawModel, perturb_parameters
 from auv_envs.references import COMMAND_KINDS, RandomCommand, make_command
-from auv_envs.vector.common import NativeVectorEnv, cos_sin_from_half_angle, parse_autoreset_mode, reset_request
+from auv_envs.vector.common import (
+    NativeVectorEnv,
+    UniformStreams,
+    cos_sin_from_half_angle,
+    parse_autoreset_mode,
+    reset_request,
+)
 
-__all__ = ["BAUVYawVectorEnv", "UniformStreams", "parse_autoreset_mode"]
+__all__ = ["BAUVYawVectorEnv", "CommandTable", "parse_autoreset_mode"]
 
 #: Reference samples r(kT) computed per row at a time (at a reset, then every REFERENCE_CHUNK steps).
 REFERENCE_CHUNK = 32
-#: Uniform draws buffered per row (a reset takes at most 16).
-STREAM_BUFFER = 256
 # Rows of the state matrix z (one column per env): the observation is a slice of it.
 V, R, PSI, CMD, REF, BETA, ONE = range(7)
 INPUTS = (V, R, PSI, BETA, ONE)  # what the sampled-data maps act on
@@ -467,46 +470,6 @@ class BAUVYawVectorEnv(NativeVectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self.single_env.close()
-
-
-class UniformStreams:
-    """Per-row ``numpy`` Generators read through buffers of their ``random()`` draws.
-
-    ``draw(rows, count)`` returns the next ``count`` uniforms of every row in ``rows`` as one
-    ``(len(rows), count)`` array, refilling a row's buffer from its generator only when it runs
-    low. The numbers are each generator's own stream in order (``random(a)`` then ``random(b)``
-    gives the values of ``random(a + b)``), so a row reproduces a single env that draws from an
-    identically seeded generator. A row's generator is created (unseeded) on its first draw.
-    """
-
-    def __init__(self, n: int, length: int = STREAM_BUFFER) -> None:
-        self.generators: list[np.random.Generator | None] = [None] * n
-        self.length = length
-        self._buffer = np.empty((n, length))
-        self._position = np.full(n, length, dtype=np.intp)  # empty: filled on the first draw
-        self._offsets = np.arange(length)
-
-    def seed(self, i: int, seed: int) -> None:
-        """Give row ``i`` a new generator seeded with ``seed`` (as ``Env.reset(seed=...)``)."""
-        self.generators[i] = seeding.np_random(seed)[0]
-        self._position[i] = self.length
-
-    def draw(self, rows: np.ndarray, count: int) -> np.ndarray:
-        if not 0 <= count <= self.length:
-            raise ValueError(f"count must be in [0, {self.length}], got {count}")
-        position = self._position[rows]
-        for j in np.flatnonzero(position + count > self.length).tolist():
-            i, used = int(rows[j]), int(position[j])
-            generator = self.generators[i]
-            if generator is None:
-                generator = self.generators[i] = seeding.np_random()[0]
-            left = self.length - used
-            self._buffer[i, :left] = self._buffer[i, used:]
-            self._buffer[i, left:] = generator.random(used)
-            position[j] = 0
-        u = self._buffer[rows[:, None], position[:, None] + self._offsets[:count]]
-        self._position[rows] = position + count
-        return u
 
 
 class CommandTable:

@@ -7,9 +7,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
-__all__ = ["NativeVectorEnv", "cos_sin_from_half_angle", "parse_autoreset_mode", "reset_request"]
+__all__ = ["NativeVectorEnv", "UniformStreams", "cos_sin_from_half_angle", "parse_autoreset_mode", "reset_request"]
+
+#: Uniform draws buffered per row (a BAUV reset takes at most 16, a DivePlane reset 16).
+STREAM_BUFFER = 256
 
 
 def reset_request(
@@ -135,3 +139,43 @@ class NativeVectorEnv(gym.vector.VectorEnv):
             self._k[rows] = 0
             return rows
         return None
+
+
+class UniformStreams:
+    """Per-row ``numpy`` Generators read through buffers of their ``random()`` draws.
+
+    ``draw(rows, count)`` returns the next ``count`` uniforms of every row in ``rows`` as one
+    ``(len(rows), count)`` array, refilling a row's buffer from its generator only when it runs
+    low. The numbers are each generator's own stream in order (``random(a)`` then ``random(b)``
+    gives the values of ``random(a + b)``), so a row reproduces a single env that draws from an
+    identically seeded generator. A row's generator is created (unseeded) on its first draw.
+    """
+
+    def __init__(self, n: int, length: int = STREAM_BUFFER) -> None:
+        self.generators: list[np.random.Generator | None] = [None] * n
+        self.length = length
+        self._buffer = np.empty((n, length))
+        self._position = np.full(n, length, dtype=np.intp)  # empty: filled on the first draw
+        self._offsets = np.arange(length)
+
+    def seed(self, i: int, seed: int) -> None:
+        """Give row ``i`` a new generator seeded with ``seed`` (as ``Env.reset(seed=...)``)."""
+        self.generators[i] = seeding.np_random(seed)[0]
+        self._position[i] = self.length
+
+    def draw(self, rows: np.ndarray, count: int) -> np.ndarray:
+        if not 0 <= count <= self.length:
+            raise ValueError(f"count must be in [0, {self.length}], got {count}")
+        position = self._position[rows]
+        for j in np.flatnonzero(position + count > self.length).tolist():
+            i, used = int(rows[j]), int(position[j])
+            generator = self.generators[i]
+            if generator is None:
+                generator = self.generators[i] = seeding.np_random()[0]
+            left = self.length - used
+            self._buffer[i, :left] = self._buffer[i, used:]
+            self._buffer[i, left:] = generator.random(used)
+            position[j] = 0
+        u = self._buffer[rows[:, None], position[:, None] + self._offsets[:count]]
+        self._position[rows] = position + count
+        return u

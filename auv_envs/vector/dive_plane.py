@@ -1,10 +1,10 @@
 """``DivePlane-v0`` as a native vector environment: one batched RK4 step for all rows.
 
 Row ``i`` is the single :class:`~auv_envs.envs.dive_plane.DivePlaneEnv` with the same settings
-and seed. Each row's reset *is* a single env's reset: the vector env keeps one single env per
-row and resets it (so the draws of true plant, speed and depth command, and their order, are
-the single env's own), then reads that episode's plant coefficients, speed and command
-sequence from it. The plant step is the single env's RK4 for arrays (the vector field in the model's matrix form,
+and seed. The per-episode draws of true plant, speed and depth command are the single env's own
+formulas (:func:`~auv_envs.envs.dive_plane.episode_draws`, ``episode_from_uniforms``), read from
+per-row generators (:class:`~auv_envs.vector.common.UniformStreams`) for all resetting rows at
+once. The plant step is the single env's RK4 for arrays (the vector field in the model's matrix form,
 see :meth:`DivePlaneVectorEnv._rk4`); the reward, termination, observation and ``info`` rules below are
 the single env's, written for arrays (``tests/test_vector_env.py`` checks them against N
 single envs).
@@ -21,9 +21,9 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from auv_envs.envs import dive_plane as single
-from auv_envs.envs.dive_plane import DivePlaneEnv
-from auv_envs.models.remus import FEATURES, N_COEFFICIENTS
-from auv_envs.vector.common import NativeVectorEnv, cos_sin_from_half_angle, reset_request
+from auv_envs.envs.dive_plane import DivePlaneEnv, episode_draws, episode_from_uniforms
+from auv_envs.models.remus import FEATURES, N_COEFFICIENTS, dynamics_coefficients
+from auv_envs.vector.common import NativeVectorEnv, UniformStreams, cos_sin_from_half_angle, reset_request
 
 __all__ = ["DivePlaneVectorEnv"]
 
@@ -45,7 +45,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
 
     Attributes: ``single_env`` (build policies from it), ``nominal_model``, ``T``, ``dt``,
     ``n_steps``, ``max_fin_angle``, ``control_limit``, ``observation_fields``,
-    ``signal_names``, ``row_envs`` (the per-row single envs that draw each row's episodes).
+    ``signal_names``.
     """
 
     def __init__(
@@ -60,8 +60,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
     ) -> None:
         n = self._configure(num_envs, autoreset_mode, max_episode_steps, return_info, render_mode)
 
-        self.row_envs = [DivePlaneEnv(**env_kwargs) for _ in range(n)]  # validates the settings
-        base = self.single_env = self.row_envs[0]
+        base = self.single_env = DivePlaneEnv(**env_kwargs)  # validates the settings
         self.render_mode = None
         self.scenario = base.scenario
         self.nominal_model = base.nominal_model
@@ -84,38 +83,52 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         # Per-row plants: one shared coefficient vector unless plants or speeds differ per row.
         lo, hi = base.speed_range
         self._per_row_plants = base.plant_uncertainty > 0.0 or hi > lo
-        self._C = np.asfortranarray(np.array([env._c for env in self.row_envs]))  # (n, 19), columns contiguous
-        if self._C.shape[1] != N_COEFFICIENTS or len(FEATURES) != 9:
-            raise RuntimeError(f"unexpected coefficient layout {self._C.shape}")
-        self._U = np.array([env._U for env in self.row_envs])
-        self._state = np.zeros((4, n))  # rows w, q, z, theta
-        self._state[:] = np.array(base.initial_state)[:, None]
+        self._draws = episode_draws(base.plant_uncertainty, base.speed_range, base.command)
+        self._streams = UniformStreams(n)
+        c = np.array(base._c)
+        if c.shape != (N_COEFFICIENTS,) or len(FEATURES) != 9:
+            raise RuntimeError(f"unexpected coefficient layout {c.shape}")
+        self._C = np.asfortranarray(np.repeat(c[None], n, axis=0))  # (n, 19), columns contiguous
+        self._U = np.full(n, base._U)
+        self._x0 = np.array(base.initial_state)
+        self._state = np.repeat(self._x0[:, None], n, axis=1)  # rows w, q, z, theta
         self._cos_th = np.cos(self._state[3])
         self._sin_th = np.sin(self._state[3])
         self._X = np.zeros(n)
         self._k = np.zeros(n, dtype=np.int64)
         self._done = np.zeros(n, dtype=bool)
-        self._offsets = np.arange(n) * (self.n_steps + 1)
-        self._r = np.array([env.reference_sequence for env in self.row_envs])
+        # The depth command: one sequence shared by the rows (validated by the single env), or a
+        # constant per row (a number, or drawn at each reset for depth="random").
+        self._sequence = None if _is_constant(base.episode_command) else base.reference_sequence
+        self._depth = np.full(n, base.reference_sequence[0])
 
     # ------------------------------------------------------------------ per-row episodes
-    def _begin_episodes(self, rows: np.ndarray, seeds: Sequence[int | None] | None = None) -> None:
-        """Reset the rows' single envs (their draws) and load the new episodes."""
-        for i in rows.tolist():
-            env = self.row_envs[i]
-            env.reset(seed=None if seeds is None else seeds[i])
+    def _begin_episodes(self, rows: np.ndarray) -> None:
+        """Draw and start a new episode in each of ``rows`` (the single env's reset, per row)."""
+        if self._draws:
+            base = self.single_env
+            params, U, depth = episode_from_uniforms(self._streams.draw(rows, self._draws), base)
             if self._per_row_plants:
-                self._C[i] = env._c
-                self._U[i] = env._U
-            self._r[i] = env.reference_sequence
-            self._state[:, i] = (env._w, env._q, env._z, env._theta)
-        th = self._state[3, rows]
-        self._cos_th[rows] = np.cos(th)
-        self._sin_th[rows] = np.sin(th)
-        self._X = self._X.copy()  # arrays handed out in info stay unchanged
+                self._U[rows] = U
+                for j, i in enumerate(rows.tolist()):
+                    true_params = base._fixed_true_params if params is None else params[j]
+                    self._C[i] = dynamics_coefficients(true_params, float(U[j]))
+            if depth is not None:
+                self._depth = self._depth.copy()  # arrays handed out in info stay unchanged
+                self._depth[rows] = depth
+        self._state[:, rows] = self._x0[:, None]
+        self._cos_th[rows] = math.cos(self._x0[3])
+        self._sin_th[rows] = math.sin(self._x0[3])
+        self._X = self._X.copy()
         self._X[rows] = 0.0
         self._k[rows] = 0
         self._done[rows] = False
+
+    def _reference(self) -> np.ndarray:
+        """``z_r(kT)`` of every row at its current step (a new array)."""
+        if self._sequence is None:
+            return self._depth.copy()
+        return self._sequence.take(self._k)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -124,8 +137,12 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
         n = self.num_envs
         seeds, mask = reset_request(n, seed, options, "DivePlane-v0")
-        self._begin_episodes(np.flatnonzero(mask), seeds)
-        r_k = self._r.take(self._offsets + self._k)
+        rows = np.flatnonzero(mask)
+        for i in rows.tolist():
+            if seeds[i] is not None:
+                self._streams.seed(i, seeds[i])
+        self._begin_episodes(rows)
+        r_k = self._reference()
         info = self._info(r_k, np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
         return self._observation(r_k), info
 
@@ -149,7 +166,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._cos_th, self._sin_th = cos_th, sin_th
         self._state = new
         self._k = k1 = self._k + 1
-        r_k = self._r.take(self._offsets + k1)
+        r_k = self._reference()
         err = z - r_k
         e = err / self._depth_error_scale
         reward = -(e * e + self._fin_weight * a * a)
@@ -168,7 +185,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             truncated[resetting] = False
             delta[resetting] = 0.0
             saturated[resetting] = False
-            r_k = self._r.take(self._offsets + self._k)
+            r_k = self._reference()
         obs = self._observation(r_k)
         info = self._info(r_k, delta, saturated, None)
         done = terminated | truncated
@@ -180,7 +197,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
                     final_obs[i] = obs[i].copy()
                 final_info = {key: (done if key.startswith("_") else value) for key, value in info.items()}
                 self._begin_episodes(rows)
-                r_k = self._r.take(self._offsets + self._k)
+                r_k = self._reference()
                 obs = self._observation(r_k)
                 delta, saturated = delta.copy(), saturated.copy()  # final_info holds the old arrays
                 delta[rows] = 0.0
@@ -280,5 +297,8 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         return info
 
     def close_extras(self, **kwargs: Any) -> None:
-        for env in self.row_envs:
-            env.close()
+        self.single_env.close()
+
+
+def _is_constant(command: Any) -> bool:
+    return isinstance(command, int | float)
