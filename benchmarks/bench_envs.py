@@ -1,7 +1,7 @@
 """Speed at scale (issue 7): env steps/s, per-decision cost of the baselines, PPO throughput, evaluation time.
 
-Run: ``python benchmarks/bench_envs.py`` (about 2-3 minutes on 2 cores; ``--quick``
-for a ~1 minute smoke run with shorter timings, ``--skip-eval`` to leave out the evaluation run).
+Run: ``python benchmarks/bench_envs.py`` (about 1-2 minutes on 2 cores; ``--quick``
+for a shorter smoke run, ``--skip-eval`` to leave out the evaluation run).
 
 Printed tables (every ratio is between figures measured in this run):
 
@@ -58,18 +58,31 @@ MRAC_GOAL_US = 2.0
 
 
 # ----------------------------------------------------------------------------- timing helpers
-def best_rate(run: Callable[[], int], seconds: float, repeats: int = 3) -> float:
-    """Largest (work units / CPU second) over ``repeats`` runs of about ``seconds`` each."""
-    best = 0.0
-    for _ in range(repeats):
+def best_rate(
+    run: Callable[[], int], seconds: float, repeats: int = 3, reference: Callable[[], int] | None = None
+) -> tuple[float, float]:
+    """Largest (work units / CPU second) over ``repeats`` runs of about ``seconds`` each, and the
+    same for ``reference`` measured in turn with every repeat (``nan`` without one).
+
+    The shared VM's speed drifts by up to ~1.8x over minutes, and not equally for interpreter-bound
+    code (Pendulum-v1) and NumPy-bound code (the vector envs): a reference measured in the same
+    seconds as each row keeps the row's ratio meaningful.
+    """
+
+    def rate(fn: Callable[[], int]) -> float:
         done, t0 = 0, time.process_time()
         while True:
-            done += run()
+            done += fn()
             elapsed = time.process_time() - t0
             if elapsed >= seconds:
-                break
-        best = max(best, done / elapsed)
-    return best
+                return done / elapsed
+
+    best, best_ref = 0.0, math.nan if reference is None else 0.0
+    for _ in range(repeats):
+        if reference is not None:
+            best_ref = max(best_ref, rate(reference))
+        best = max(best, rate(run))
+    return best, best_ref
 
 
 def feedback_gain(env_id: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -90,7 +103,8 @@ def feedback_gain(env_id: str) -> Callable[[np.ndarray], np.ndarray]:
     return depth_law
 
 
-def single_rate(env_id: str, actions: str, seconds: float) -> float:
+def single_runner(env_id: str, actions: str) -> Callable[[], int]:
+    """200 steps of ``gym.make(env_id)`` per call (random or feedback actions)."""
     env = gym.make(env_id)
     law = feedback_gain(env_id) if actions == "feedback" and env_id in ENV_IDS else None
     space = env.action_space  # random actions drawn beforehand: the env's cost, not the sampler's
@@ -108,10 +122,22 @@ def single_rate(env_id: str, actions: str, seconds: float) -> float:
         state["obs"] = obs
         return 200
 
-    return best_rate(run, seconds)
+    return run
 
 
-def vector_rate(env_id: str, n: int, mode: str, actions: str, seconds: float, **kwargs: object) -> float:
+def single_rate(env_id: str, actions: str, seconds: float, reference: Callable[[], int] | None = None) -> tuple:
+    return best_rate(single_runner(env_id, actions), seconds, reference=reference)
+
+
+def vector_rate(
+    env_id: str,
+    n: int,
+    mode: str,
+    actions: str,
+    seconds: float,
+    reference: Callable[[], int] | None = None,
+    **kwargs: object,
+) -> tuple[float, float]:
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
     law = feedback_gain(env_id) if actions == "feedback" else None
     draws = np.random.default_rng(0).uniform(-1, 1, (8, n, 1)).astype(np.float32)
@@ -127,58 +153,61 @@ def vector_rate(env_id: str, n: int, mode: str, actions: str, seconds: float, **
         state["obs"] = obs
         return steps * n
 
-    rate = best_rate(run, seconds)
+    rates = best_rate(run, seconds, reference=reference)
     venv.close()
-    return rate
+    return rates
 
 
 # ----------------------------------------------------------------------------- 1. env steps/s
 def bench_envs(seconds: float, sizes: tuple[int, ...]) -> dict[tuple, float]:
-    rates: dict[tuple, float] = {}
-    rows: list[tuple[str, str, str, float]] = []
-    pend = single_rate("Pendulum-v1", "random", seconds)
-    rates[("Pendulum-v1", "single")] = pend
-    rows.append(("Pendulum-v1", "single (gym.make)", "random", pend))
+    """Print the steps/s table; returns the ratio to Pendulum-v1 of every measured row."""
+    ratios: dict[tuple, float] = {}
+    rows: list[tuple[str, str, str, float, float]] = []
+    pendulum = single_runner("Pendulum-v1", "random")
+    pend, _ = best_rate(pendulum, seconds)
+    rows.append(("Pendulum-v1", "single (gym.make)", "random", pend, pend))
+
+    def measure(key: tuple, env_id: str, how: str, actions: str, rate: tuple[float, float]) -> None:
+        rows.append((env_id, how, actions, *rate))
+        ratios[key] = rate[0] / rate[1]
+
     for env_id in ENV_IDS:
         if env_id not in gym.registry:
             print(f"{env_id}: not registered, skipped")
             continue
         spec = gym.spec(env_id)
         for actions in ("random", "feedback"):
-            r = single_rate(env_id, actions, seconds)
-            rows.append((env_id, "single (gym.make)", actions, r))
-            rates[(env_id, "single", actions)] = r
+            r = single_rate(env_id, actions, seconds, pendulum)
+            measure((env_id, "single", actions), env_id, "single (gym.make)", actions, r)
             for n in sizes:
                 if n <= 64 or actions == "random":  # SyncVectorEnv of 1024: one action source is enough
-                    r = vector_rate(env_id, n, "sync", actions, seconds)
-                    rows.append((env_id, f"SyncVectorEnv N={n}", actions, r))
-                    rates[(env_id, "sync", n, actions)] = r
+                    r = vector_rate(env_id, n, "sync", actions, seconds, pendulum)
+                    measure((env_id, "sync", n, actions), env_id, f"SyncVectorEnv N={n}", actions, r)
             if spec.vector_entry_point is None:
-                rows.append((env_id, "native vector env", actions, math.nan))
+                rows.append((env_id, "native vector env", actions, math.nan, math.nan))
                 continue
             for n in sizes:
-                r = vector_rate(env_id, n, "vector_entry_point", actions, seconds)
-                rows.append((env_id, f"native N={n}", actions, r))
-                rates[(env_id, "native", n, actions)] = r
+                r = vector_rate(env_id, n, "vector_entry_point", actions, seconds, pendulum)
+                measure((env_id, "native", n, actions), env_id, f"native N={n}", actions, r)
             n = max(sizes)
             options = [({"return_info": False}, "no info")]
-            if env_id == "BAUVYaw-v0":  # without the position integral (5 cos/sin pairs per step)
-                options = [
-                    ({"track_position": False}, "no X/Y"),
-                    ({"track_position": False, "return_info": False}, "no X/Y, no info"),
-                ]
+            if env_id == "BAUVYaw-v0":  # without the position integral; return_info=False skips it too
+                options = [({"track_position": False}, "no X/Y"), ({"return_info": False}, "no info (no X/Y)")]
             for kwargs, label in options:
-                r = vector_rate(env_id, n, "vector_entry_point", actions, seconds, **kwargs)
-                rows.append((env_id, f"native N={n} {label}", actions, r))
-                rates[(env_id, label, n, actions)] = r
-    print("\n## Env steps per second (CPU time; ratio = steps/s / Pendulum-v1 single env steps/s)\n")
-    print(f"| {'env':<13} | {'how':<30} | {'actions':<8} | {'steps/s':>11} | {'x Pendulum':>10} |")
-    print(f"|{'-' * 15}|{'-' * 32}|{'-' * 10}|{'-' * 13}|{'-' * 12}|")
-    for env_id, how, actions, r in rows:
-        ratio = r / pend if math.isfinite(r) else math.nan
+                r = vector_rate(env_id, n, "vector_entry_point", actions, seconds, pendulum, **kwargs)
+                measure((env_id, label, n, actions), env_id, f"native N={n} {label}", actions, r)
+    print(
+        "\n## Env steps per second (CPU time; ratio = steps/s / Pendulum-v1 single env steps/s, "
+        "Pendulum-v1 measured in turn with each row)\n"
+    )
+    print(f"| {'env':<13} | {'how':<30} | {'actions':<8} | {'steps/s':>11} | {'Pendulum/s':>10} | {'x Pendulum':>10} |")
+    print(f"|{'-' * 15}|{'-' * 32}|{'-' * 10}|{'-' * 13}|{'-' * 12}|{'-' * 12}|")
+    for env_id, how, actions, r, ref in rows:
+        ratio = r / ref if math.isfinite(r) else math.nan
         shown = f"{r:11.4g}" if math.isfinite(r) else f"{'n/a':>11}"
-        print(f"| {env_id:<13} | {how:<30} | {actions:<8} | {shown} | {ratio:10.1f} |")
-    return rates
+        ref_shown = f"{ref:10.4g}" if math.isfinite(ref) else f"{'n/a':>10}"
+        print(f"| {env_id:<13} | {how:<30} | {actions:<8} | {shown} | {ref_shown} | {ratio:10.1f} |")
+    return ratios
 
 
 # ----------------------------------------------------------------------------- 2. baselines
@@ -340,29 +369,26 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     t_start = time.perf_counter()
     seconds = 0.12 if args.quick else 0.3
-    rates = bench_envs(seconds, SIZES)
+    ratios = bench_envs(seconds, SIZES)
     costs = bench_policies(0.1 if args.quick else 0.3, 1024)
     ppo = bench_ppo(64, 64 * 64 * (2 if args.quick else 4))
     wall = None if args.skip_eval else bench_evaluation(args.quick)
 
     print("\n## Goals\n")
-    pend = rates[("Pendulum-v1", "single")]
     for env_id, goal in GOALS.items():
         for actions in ("random", "feedback"):
             measured = [
                 (key[1], r)
-                for key, r in rates.items()
-                if key[0] == env_id and key[1] != "sync" and key[2:] == (1024, actions)
+                for key, r in ratios.items()
+                if key[0] == env_id and key[1] not in ("sync", "single") and key[2:] == (1024, actions)
             ]
             if not measured:
                 print(f"- native {env_id} N=1024 ({actions} actions) >= {goal:g}x Pendulum-v1: not measured")
             for label, r in measured:
                 what = "defaults" if label == "native" else label
-                verdict = "met" if r / pend >= goal else "NOT met"
-                print(
-                    f"- native {env_id} N=1024 ({what}, {actions} actions) >= {goal:g}x Pendulum-v1: "
-                    f"{r / pend:.1f}x, {verdict}"
-                )
+                verdict = "met" if r >= goal else "NOT met"
+                head = f"- native {env_id} N=1024 ({what}, {actions} actions) >= {goal:g}x Pendulum-v1"
+                print(f"{head}: {r:.1f}x, {verdict}")
     for name, (_, batched) in costs.items():
         if name.startswith("mrac"):
             verdict = "met" if batched <= MRAC_GOAL_US else "NOT met"

@@ -1,10 +1,11 @@
 """Single-environment speed (issues 2 and 3): steps/s of ``gym.make`` envs next to Pendulum-v1.
 
-Run: ``python benchmarks/bench_single_envs.py`` (about 20 s). Prints the steps per second of
+Run: ``python benchmarks/bench_single_envs.py`` (about 30 s). Prints the steps per second of
 ``gym.make("Pendulum-v1")`` (the reference, default wrappers) and of ``gym.make("BAUVYaw-v0")``
 and ``gym.make("DivePlane-v0")`` (default wrappers), all measured in this run with the same
-timing helper as ``benchmarks/bench_envs.py`` (process CPU time, best of 3), with random
-actions and with a fixed linear feedback (episodes then run to the time limit), and the ratios.
+timing helper as ``benchmarks/bench_envs.py`` (process CPU time, best of 3, Pendulum-v1
+measured in turn with each row), with random actions and with a fixed linear feedback (episodes
+then run to the time limit), and the ratios.
 Goals: BAUVYaw-v0 >= 1.0x Pendulum-v1 (issue 2), DivePlane-v0 >= 0.5x (issue 3).
 """
 
@@ -12,20 +13,19 @@ from __future__ import annotations
 
 import sys
 
-from bench_envs import single_rate  # same directory; sets single-threaded BLAS before numpy
+from bench_envs import single_rate, single_runner  # same directory; sets single-threaded BLAS before numpy
 
 GOALS = {"BAUVYaw-v0": 1.0, "DivePlane-v0": 0.5}
 
 
 def main(seconds: float = 1.0) -> int:
-    pendulum = single_rate("Pendulum-v1", "random", seconds)
-    print("| env | actions | steps/s | x Pendulum-v1 | goal |")
-    print("|---|---|---|---|---|")
-    print(f"| Pendulum-v1 | random | {pendulum:.4g} | 1.00 | reference |")
+    pendulum = single_runner("Pendulum-v1", "random")
+    print("| env | actions | steps/s | Pendulum-v1 steps/s (in turn) | x Pendulum-v1 | goal |")
+    print("|---|---|---|---|---|---|")
     for env_id, goal in GOALS.items():
         for actions in ("random", "feedback"):
-            rate = single_rate(env_id, actions, seconds)
-            print(f"| {env_id} | {actions} | {rate:.4g} | {rate / pendulum:.2f} | >= {goal} |")
+            rate, reference = single_rate(env_id, actions, seconds, pendulum)
+            print(f"| {env_id} | {actions} | {rate:.4g} | {reference:.4g} | {rate / reference:.2f} | >= {goal} |")
     return 0
 
 

@@ -478,9 +478,17 @@ def step_outcome(
     the new state is finite, ``steps_left`` = ``n_steps - (k+1)``. Floats (with ``finite`` a bool)
     or arrays of rows (``finite`` a bool array, or None: derived from the other arrays).
     """
-    q = error / error_scale
-    reward = -(q * q + bias_weight * action * action)
     bound = max_heading_error / error_scale
+    if not isinstance(error, np.ndarray):
+        q = error / error_scale
+        reward = -(q * q + bias_weight * action * action)
+    else:  # the same operations, in place (fewer temporaries for the vector env)
+        reward = error / error_scale
+        reward *= reward
+        effort = action * action
+        effort *= bias_weight
+        reward += effort
+        np.negative(reward, out=reward)
     if isinstance(finite, bool):
         terminated = (
             (not finite) or abs(error) > max_heading_error or abs(v) > MAX_SWAY_SPEED or abs(yaw_rate) > MAX_YAW_RATE

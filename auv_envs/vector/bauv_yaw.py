@@ -231,17 +231,17 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._wave_omega = 2.0 * math.pi * self.wave.frequency if self.wave is not None else 0.0
 
         # Position (2.7): the single env's trapezoidal rule over the N nodes, as one matrix
-        # product per step. G holds, per row, cos psi, sin psi, v sin psi, v cos psi at the
+        # product per step. G holds, per row, cos psi, sin psi, v cos psi, v sin psi at the
         # step's N nodes; with e_j the integrand (U cos psi - v sin psi, U sin psi + v cos psi)
         # at node j, A accumulates h (e_1 + ... + e_N) from A = h e_0 / 2 at reset, and the
         # position is A - h e_N / 2 (the trapezoid's half weights at both ends of every step).
         h, U = self.T / N, self._U
         self._half_step_start = np.array([[0.5 * h * U], [0.0]])  # h e_0 / 2 at psi = v = 0
         M = np.zeros((4, 4 * N))
-        M[0, :N], M[0, 2 * N : 3 * N] = h * U, -h  # X: U cos psi - v sin psi
-        M[1, N : 2 * N], M[1, 3 * N :] = h * U, h  # Y: U sin psi + v cos psi
-        M[2, N - 1], M[2, 3 * N - 1] = -0.5 * h * U, 0.5 * h
-        M[3, 2 * N - 1], M[3, 4 * N - 1] = -0.5 * h * U, -0.5 * h
+        M[0, :N], M[0, 3 * N :] = h * U, -h  # X: U cos psi - v sin psi
+        M[1, N : 2 * N], M[1, 2 * N : 3 * N] = h * U, h  # Y: U sin psi + v cos psi
+        M[2, N - 1], M[2, 4 * N - 1] = -0.5 * h * U, 0.5 * h
+        M[3, 2 * N - 1], M[3, 3 * N - 1] = -0.5 * h * U, -0.5 * h
         self._position_weights = M
         self._G = np.zeros((4 * N, n))
         self._A = np.repeat(self._half_step_start, n, axis=1)
@@ -256,6 +256,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._rows = np.arange(n)
         self._all_rows = np.ones(n, dtype=bool)
         self._all_rows.flags.writeable = False  # the shared "_key" mask of every info entry
+        keys = step_info(*([0.0] * 6), (0.0,) * 4, *([0.0] * 4))
+        self._mask_keys = [f"_{key}" for key in keys if self.track_position or key not in ("X", "Y")]
         # Reference chunks: r(kT) of row i at k = chunk start + column; z[CMD] = r_k.
         self._chunk = np.zeros((n, REFERENCE_CHUNK))
         self._column = np.zeros(n, dtype=np.intp)
@@ -377,8 +379,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         if self.track_position:
             G = self._G  # cos psi, sin psi at the nodes from the rows of psi/2
             cos_sin_from_half_angle(Y[2 * N + 1 :], G[:N], G[N : 2 * N])
-            np.multiply(Y[N : 2 * N], G[N : 2 * N], out=G[2 * N : 3 * N])
-            np.multiply(Y[N : 2 * N], G[:N], out=G[3 * N :])
+            np.multiply(G[: 2 * N].reshape(2, N, -1), Y[N : 2 * N], out=G[2 * N :].reshape(2, N, -1))  # v cos, v sin
             dA = self._position_weights @ G
             self._A += dA[:2]
             self._XY = self._A + dA[2:]
@@ -465,7 +466,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         )
         if not self.track_position:
             del info["X"], info["Y"]
-        info.update(dict.fromkeys([f"_{key}" for key in info], self._all_rows if mask is None else mask))
+        info.update(dict.fromkeys(self._mask_keys, self._all_rows if mask is None else mask))
         return info
 
     def close_extras(self, **kwargs: Any) -> None:
