@@ -210,12 +210,16 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._per_row_plants = per_row_plants or self.plant_uncertainty > 0.0
         P, W, fin_means = _plant_arrays(base.true_model)
         N = (P.shape[0] - 1) // 2
-        # Without the position, only x[k+1] is needed: rows (psi, v, r) = the N = 1 layout.
-        # With the position: the rows of _plant_arrays, then half the node headings (for tan(psi/2)).
-        # Without, only x[k+1] is needed: rows (psi, v, r) = the N = 1 layout.
-        self._plant_rows = np.r_[0 : 2 * N + 1, 0:N] if self.track_position else np.array([N - 1, 2 * N - 1, 2 * N])
-        self._row_scale = np.r_[np.ones(2 * N + 1), np.full(N, 0.5)][:, None] if self.track_position else 1.0
-        self._n_nodes = N = N if self.track_position else 1
+        # Rows of the step's product Y = P z: the sway speeds at the N nodes, the next yaw rate and
+        # heading (so Y[N-1:N+2] is the next (v, r, psi)), then half the node headings (for
+        # tan(psi/2)); without the position only the next (v, r, psi): the N = 1 layout.
+        if self.track_position:
+            self._plant_rows = np.r_[N : 2 * N + 1, N - 1, 0:N]
+            self._row_scale = np.r_[np.ones(N + 2), np.full(N, 0.5)][:, None]
+        else:
+            self._plant_rows, self._row_scale = np.array([2 * N - 1, 2 * N, N - 1]), 1.0
+            N = 1
+        self._n_nodes = N
         P, W = P[self._plant_rows] * self._row_scale, W[self._plant_rows] * self._row_scale
         cols = n if self._per_row_plants else 1
         self._P = np.repeat(P[:, :, None], cols, axis=2)  # (rows, 7, cols): the maps on z's rows
@@ -252,7 +256,9 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._z[ONE] = 1.0
         self._obs_rows = slice(V, REF + 1) if self.observation_mode == "state" else slice(PSI, REF + 1)
         self._k = np.zeros(n, dtype=np.int64)
-        self._done = np.zeros(n, dtype=bool)
+        self._step_limit = min(self.n_steps, self.max_episode_steps or self.n_steps)
+        self._truncate_in = self._step_limit
+        self._done: np.ndarray | None = None  # rows that ended and wait for their reset
         self._rows = np.arange(n)
         self._all_rows = np.ones(n, dtype=bool)
         self._all_rows.flags.writeable = False  # the shared "_key" mask of every info entry
@@ -317,7 +323,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             self._XY = self._XY.copy()  # arrays handed out in info stay unchanged
             self._XY[:, rows] = 0.0
         self._k[rows] = 0
-        self._done[rows] = False
+        self._truncate_in = self._step_limit - int(self._k.max())
+        self._clear_done(rows)
 
     def _load_chunks(self, rows: np.ndarray, prefetch: np.ndarray | None) -> None:
         """Reference chunks: from k = 0 for the new episodes of ``rows``, from the next step's k
@@ -378,12 +385,12 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 Y += self._W2[:, 0:1] * s + self._W2[:, 1:2] * c
         if self.track_position:
             G = self._G  # cos psi, sin psi at the nodes from the rows of psi/2
-            cos_sin_from_half_angle(Y[2 * N + 1 :], G[:N], G[N : 2 * N])
-            np.multiply(G[: 2 * N].reshape(2, N, -1), Y[N : 2 * N], out=G[2 * N :].reshape(2, N, -1))  # v cos, v sin
+            cos_sin_from_half_angle(Y[N + 2 :], G[:N], G[N : 2 * N])
+            np.multiply(G[: 2 * N].reshape(2, N, -1), Y[:N], out=G[2 * N :].reshape(2, N, -1))  # v cos, v sin
             dA = self._position_weights @ G
             self._A += dA[:2]
             self._XY = self._A + dA[2:]
-        z[V], z[R], z[PSI] = Y[2 * N - 1], Y[2 * N], Y[N - 1]
+        z[V : PSI + 1] = Y[N - 1 : N + 2]
         self._k += 1
         k1 = self._k
 
@@ -409,9 +416,14 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             self._max_heading_error,
         )
         any_terminated = bool(terminated.any())
-        truncated = k1 >= self.n_steps
-        if self.max_episode_steps is not None:
-            truncated |= k1 >= self.max_episode_steps
+        # Time limit: no row can reach it for another _truncate_in steps (max k only grows by 1).
+        self._truncate_in -= 1
+        any_truncated = self._truncate_in <= 0
+        if any_truncated:
+            truncated = k1 >= self._step_limit
+            self._truncate_in = self._step_limit - int(k1.max())
+        else:
+            truncated = np.zeros(self.num_envs, dtype=bool)
         if any_terminated:
             truncated &= ~terminated
         if resetting is not None:  # NextStep: these rows only reset in this step
@@ -424,8 +436,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             saturated[resetting] = False
         obs = self._observation(check_finite=any_terminated)
         info = self._info(beta, saturated, None)
-        done = terminated | truncated
-        if done.any():
+        done = terminated | truncated if any_terminated or any_truncated else None
+        if done is not None and done.any():
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
                 rows = np.flatnonzero(done)
                 final_obs = np.full(self.num_envs, None, dtype=object)
@@ -442,7 +454,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 info["final_obs"], info["_final_obs"] = final_obs, done
                 info["final_info"], info["_final_info"] = final_info, done
             else:
-                self._done = done
+                self._mark_done(done)
         if prefetch is not None:
             self._load_chunks(prefetch[:0], prefetch)
         return obs, reward, terminated, truncated, info

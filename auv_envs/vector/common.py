@@ -123,11 +123,23 @@ class NativeVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
         return a
 
+    def _mark_done(self, done: np.ndarray) -> None:
+        """Remember the rows that ended in this step (``done`` has a True entry; not SameStep)."""
+        self._done = done
+
+    def _clear_done(self, rows: np.ndarray) -> None:
+        """Rows ``rows`` start new episodes: they are no longer waiting for a reset."""
+        if self._done is not None:
+            self._done[rows] = False
+            if not self._done.any():
+                self._done = None
+
     def _rows_to_restart(self) -> np.ndarray | None:
         """Rows that ended at the previous step and restart in this one (NextStep autoreset:
         their step is computed, then ignored, and they are reset); ``None`` if there are none.
-        Needs ``self._done`` (bool per row) and ``self._k`` (step counter per row)."""
-        if not self._done.any():
+        Needs ``self._done`` (bool per row, or None: no row waits) and ``self._k`` (step counter
+        per row)."""
+        if self._done is None:
             return None
         if self.autoreset_mode == AutoresetMode.DISABLED:
             raise RuntimeError(

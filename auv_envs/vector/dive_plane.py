@@ -96,7 +96,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._sin_th = np.sin(self._state[3])
         self._X = np.zeros(n)
         self._k = np.zeros(n, dtype=np.int64)
-        self._done = np.zeros(n, dtype=bool)
+        self._done: np.ndarray | None = None  # rows that ended and wait for their reset
         # The depth command: one sequence shared by the rows (validated by the single env), or a
         # constant per row (a number, or drawn at each reset for depth="random").
         self._sequence = None if _is_constant(base.episode_command) else base.reference_sequence
@@ -122,7 +122,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._X = self._X.copy()
         self._X[rows] = 0.0
         self._k[rows] = 0
-        self._done[rows] = False
+        self._clear_done(rows)
 
     def _reference(self) -> np.ndarray:
         """``z_r(kT)`` of every row at its current step (a new array)."""
@@ -206,7 +206,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
                 info["final_obs"], info["_final_obs"] = final_obs, done
                 info["final_info"], info["_final_info"] = final_info, done
             else:
-                self._done = done
+                self._mark_done(done)
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ helpers
