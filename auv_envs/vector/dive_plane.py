@@ -85,11 +85,13 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._per_row_plants = base.plant_uncertainty > 0.0 or hi > lo
         self._draws = episode_draws(base.plant_uncertainty, base.speed_range, base.command)
         self._streams = UniformStreams(n)
-        c = np.array(base._c)
+        fixed = base.true_model.params  # the fixed true plant (at the nominal speed) before any reset
+        c = dynamics_coefficients(fixed, fixed.U)
         if c.shape != (N_COEFFICIENTS,) or len(FEATURES) != 9:
             raise RuntimeError(f"unexpected coefficient layout {c.shape}")
         self._C = np.asfortranarray(np.repeat(c[None], n, axis=0))  # (n, 19), columns contiguous
-        self._U = np.full(n, base._U)
+        self._U = np.full(n, fixed.U)
+        self._fixed_true_params = fixed
         self._x0 = np.array(base.initial_state)
         self._state = np.repeat(self._x0[:, None], n, axis=1)  # rows w, q, z, theta
         self._cos_th = np.cos(self._state[3])
@@ -111,7 +113,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             if self._per_row_plants:
                 self._U[rows] = U
                 for j, i in enumerate(rows.tolist()):
-                    true_params = base._fixed_true_params if params is None else params[j]
+                    true_params = self._fixed_true_params if params is None else params[j]
                     self._C[i] = dynamics_coefficients(true_params, float(U[j]))
             if depth is not None:
                 self._depth = self._depth.copy()  # arrays handed out in info stay unchanged
