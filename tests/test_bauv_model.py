@@ -7,6 +7,8 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
+from auv_envs.models import bauv as bauv_model
+from auv_envs.models import remus as remus_model
 from auv_envs.models.bauv import (
     PLANT_FACTOR_NAMES,
     BAUVParameters,
@@ -17,6 +19,7 @@ from auv_envs.models.bauv import (
     perturb_parameters,
     sampled_data_model,
 )
+from auv_envs.models.uncertainty import factors_from_uniforms
 
 THESIS_POLES = (0.8715, 1.0000, 1.0864)
 
@@ -229,3 +232,24 @@ def test_parameters_are_immutable() -> None:
     params = BAUVParameters()
     with pytest.raises(AttributeError):
         params.U = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("plant", ["bauv", "remus"])
+def test_factor_draws_are_rng_uniform_bit_for_bit(plant: str) -> None:
+    # The vector envs read the same uniforms from buffered per-row streams: the formula must be
+    # rng.uniform's exactly, or a row would not reproduce the single env.
+    draw, names = (
+        (bauv_model.draw_plant_factors, bauv_model.PLANT_FACTOR_NAMES)
+        if plant == "bauv"
+        else (remus_model.draw_coefficient_factors, remus_model.HYDRODYNAMIC_COEFFICIENTS)
+    )
+    for seed in range(50):
+        p = 0.02 * (seed % 40)
+        factors = draw(p, np.random.default_rng(seed))
+        expected = np.random.default_rng(seed).uniform(1.0 - p, 1.0 + p, size=len(names))
+        assert list(factors) == list(names)
+        np.testing.assert_array_equal(list(factors.values()), expected)
+    with pytest.raises(ValueError, match=r"uncertainty must be in \[0, 1\)"):
+        draw(1.0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="one uniform per factor"):
+        factors_from_uniforms(names, 0.1, np.zeros(len(names) - 1))

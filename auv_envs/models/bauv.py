@@ -27,6 +27,8 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
+from auv_envs.models.uncertainty import check_uncertainty, factors_from_uniforms
+
 __all__ = [
     "HYDRODYNAMIC_COEFFICIENTS",
     "FIN_VECTORS",
@@ -483,21 +485,13 @@ def draw_plant_factors(uncertainty: float, rng: np.random.Generator) -> dict[str
     Takes ``len(PLANT_FACTOR_NAMES)`` draws of ``rng.random()`` (the values ``rng.uniform``
     would give, bit for bit).
     """
-    _check_uncertainty(uncertainty)
+    check_uncertainty(uncertainty)
     return plant_factors_from_uniforms(uncertainty, rng.random(len(PLANT_FACTOR_NAMES)))
 
 
 def plant_factors_from_uniforms(uncertainty: float, u: np.ndarray) -> dict[str, float]:
     """:func:`draw_plant_factors` from given uniforms ``u`` in [0, 1), one per factor name."""
-    _check_uncertainty(uncertainty)
-    low, high = 1.0 - uncertainty, 1.0 + uncertainty
-    draws = low + (high - low) * np.asarray(u, dtype=float)  # rng.uniform's formula
-    return dict(zip(PLANT_FACTOR_NAMES, (float(v) for v in draws), strict=True))
-
-
-def _check_uncertainty(uncertainty: float) -> None:
-    if not (0.0 <= uncertainty < 1.0):
-        raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
+    return factors_from_uniforms(PLANT_FACTOR_NAMES, uncertainty, u)
 
 
 class BAUVYawModel:

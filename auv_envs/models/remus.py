@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from auv_envs.models.uncertainty import check_uncertainty, factors_from_uniforms
+
 __all__ = [
     "HYDRODYNAMIC_COEFFICIENTS",
     "PARAMETER_SETS",
@@ -232,21 +234,13 @@ def draw_coefficient_factors(uncertainty: float, rng: np.random.Generator) -> di
 
     Takes 14 draws of ``rng.random()`` (the values ``rng.uniform`` would give, bit for bit).
     """
-    _check_uncertainty(uncertainty)
+    check_uncertainty(uncertainty)
     return coefficient_factors_from_uniforms(uncertainty, rng.random(len(HYDRODYNAMIC_COEFFICIENTS)))
 
 
 def coefficient_factors_from_uniforms(uncertainty: float, u: np.ndarray) -> dict[str, float]:
     """:func:`draw_coefficient_factors` from given uniforms ``u`` in [0, 1), one per coefficient."""
-    _check_uncertainty(uncertainty)
-    low, high = 1.0 - uncertainty, 1.0 + uncertainty
-    draws = low + (high - low) * np.asarray(u, dtype=float)  # rng.uniform's formula
-    return dict(zip(HYDRODYNAMIC_COEFFICIENTS, (float(v) for v in draws), strict=True))
-
-
-def _check_uncertainty(uncertainty: float) -> None:
-    if not (0.0 <= uncertainty < 1.0):
-        raise ValueError(f"uncertainty must be in [0, 1), got {uncertainty!r}")
+    return factors_from_uniforms(HYDRODYNAMIC_COEFFICIENTS, uncertainty, u)
 
 
 # ----------------------------------------------------------------------------- matrices
