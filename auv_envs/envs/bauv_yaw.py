@@ -482,13 +482,12 @@ def step_outcome(
     if not isinstance(error, np.ndarray):
         q = error / error_scale
         reward = -(q * q + bias_weight * action * action)
-    else:  # the same operations, in place (fewer temporaries for the vector env)
+    else:  # the same values for arrays, in place: -(w a) a - q q is -(q q + (w a) a) bit for bit
         reward = error / error_scale
         reward *= reward
-        effort = action * action
-        effort *= bias_weight
-        reward += effort
-        np.negative(reward, out=reward)
+        effort = action * -bias_weight
+        effort *= action
+        np.subtract(effort, reward, out=reward)
     if isinstance(finite, bool):
         terminated = (
             (not finite) or abs(error) > max_heading_error or abs(v) > MAX_SWAY_SPEED or abs(yaw_rate) > MAX_YAW_RATE
