@@ -106,21 +106,24 @@ class BAUVParameters:
     n_fins: int = 1
 
     def __post_init__(self) -> None:
+        # Runs for every perturbed copy (each reset with plant uncertainty): plain Python checks.
         for name in FIN_VECTORS:
             value = getattr(self, name)
-            object.__setattr__(self, name, tuple(float(v) for v in np.ravel(value)))
+            if not (type(value) is tuple and all(type(v) is float for v in value)):
+                value = tuple(float(v) for v in np.ravel(value))
+            object.__setattr__(self, name, value)
         lengths = {len(getattr(self, name)) for name in FIN_VECTORS}
         if len(lengths) != 1 or (n := lengths.pop()) % 2 != 1 or n < 1:
             raise ValueError(
                 "f_a, f_b, m_a, m_b must all have the same odd length 2N+1 "
                 f"(got lengths {[len(getattr(self, k)) for k in FIN_VECTORS]})"
             )
-        for f in fields(self):
-            if f.name in FIN_VECTORS:
-                if not np.all(np.isfinite(getattr(self, f.name))):
-                    raise ValueError(f"{f.name} must be finite")
-            elif not math.isfinite(getattr(self, f.name)):
-                raise ValueError(f"{f.name} must be finite, got {getattr(self, f.name)!r}")
+        for name in FIN_VECTORS:
+            if not all(math.isfinite(v) for v in getattr(self, name)):
+                raise ValueError(f"{name} must be finite")
+        for name in _scalar_field_names():
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
         if self.U <= 0:
             raise ValueError(f"U (forward speed) must be > 0 m/s, got {self.U}")
         if self.m <= 0 or self.Iz <= 0:
@@ -138,11 +141,21 @@ class BAUVParameters:
 
     def replace(self, **changes: object) -> BAUVParameters:
         """Return a copy with the given fields changed (validated again)."""
-        valid = {f.name for f in fields(self)}
+        valid = _field_names()
         unknown = sorted(set(changes) - valid)
         if unknown:
             raise TypeError(f"unknown BAUVParameters field(s) {unknown}; valid: {sorted(valid)}")
         return replace(self, **changes)
+
+
+@lru_cache(maxsize=1)
+def _field_names() -> frozenset[str]:
+    return frozenset(f.name for f in fields(BAUVParameters))
+
+
+@lru_cache(maxsize=1)
+def _scalar_field_names() -> tuple[str, ...]:
+    return tuple(f.name for f in fields(BAUVParameters) if f.name not in FIN_VECTORS)
 
 
 @dataclass(frozen=True)
@@ -208,12 +221,14 @@ def continuous_matrices(params: BAUVParameters) -> tuple[np.ndarray, np.ndarray]
     return A, B_v
 
 
-def fin_input_matrices(params: BAUVParameters) -> tuple[np.ndarray, np.ndarray]:
+def fin_input_matrices(params: BAUVParameters, B_v: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Matrices ``G_c, G_v`` (3 x (2N+1)) with ``xdot = A x + (G_c + beta G_v) phi(t)`` (2.10).
 
-    ``G_c = B_v [n f_a^T; n (d_f f_a + m_a)^T]`` and likewise ``G_v`` with ``f_b, m_b``.
+    ``G_c = B_v [n f_a^T; n (d_f f_a + m_a)^T]`` and likewise ``G_v`` with ``f_b, m_b``
+    (``B_v`` of :func:`continuous_matrices`, computed if not given).
     """
-    _, B_v = continuous_matrices(params)
+    if B_v is None:
+        _, B_v = continuous_matrices(params)
     n, d = params.n_fins, params.fin_offset
     f_a, f_b, m_a, m_b = (np.asarray(getattr(params, k)) for k in FIN_VECTORS)
     G_c = B_v @ np.vstack([n * f_a, n * (d * f_a + m_a)])
@@ -266,7 +281,7 @@ def _augmented_generator(params: BAUVParameters, wave: WaveDisturbance | None) -
     so one matrix exponential gives the exact response (4.5) without quadrature.
     """
     A, B_v = continuous_matrices(params)
-    G_c, G_v = fin_input_matrices(params)
+    G_c, G_v = fin_input_matrices(params, B_v)
     S = harmonic_generator(params.fin_frequency, params.n_harmonics)
     nh = S.shape[0]
     n = 3 + 2 * nh + 2
@@ -377,10 +392,18 @@ def sampled_data_model(
     return SampledDataModel(Ad, Bd, du, Ew, T, tuple(nodes))
 
 
+@lru_cache(maxsize=8)
+def _harmonics_at_zero(n_harmonics: int) -> np.ndarray:
+    """``phi(0)`` (read-only): every decision instant is a multiple of the fin period."""
+    phi0 = harmonic_basis(0.0, 1.0, n_harmonics)
+    phi0.flags.writeable = False
+    return phi0
+
+
 def _affine_map(E: np.ndarray, n_harmonics: int) -> tuple[np.ndarray, ...]:
     """Split an augmented transition matrix into (Ad, Bd, du, Ew) for phi(t0) = phi(0)."""
     nh = 2 * n_harmonics + 1
-    phi0 = harmonic_basis(0.0, 1.0, n_harmonics)
+    phi0 = _harmonics_at_zero(n_harmonics)
     return (
         E[:3, :3].copy(),
         E[:3, 3 + nh : 3 + 2 * nh] @ phi0,
