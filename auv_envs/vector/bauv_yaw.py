@@ -577,17 +577,12 @@ def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[fl
     sd = model.sampled_data()
     maps = [*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)]
     N = len(maps)
-    P5 = np.empty((2 * N + 1, 5))
-    W = np.empty((2 * N + 1, 2))
-    for j, (A, B, d, E) in enumerate(maps):
-        P5[j] = (*A[2], B[2], d[2])
-        W[j] = E[2]
-        P5[N + j] = (*A[0], B[0], d[0])
-        W[N + j] = E[0]
-    P5[2 * N] = (*sd.Ad[1], sd.Bd[1], sd.du[1])
-    W[2 * N] = sd.Ew[1]
+    A = np.array([m[0] for m in maps])  # (N, 3, 3): state maps to the nodes
+    AB = np.concatenate((A, np.array([m[1] for m in maps])[:, :, None], np.array([m[2] for m in maps])[:, :, None]), 2)
+    E = np.array([m[3] for m in maps])  # (N, 3, 2)
     P = np.zeros((2 * N + 1, 7))
-    P[:, list(INPUTS)] = P5
+    P[:, list(INPUTS)] = np.concatenate((AB[:, 2], AB[:, 0], AB[-1, 1][None]))  # psi nodes, v nodes, next r
+    W = np.concatenate((E[:, 2], E[:, 0], E[-1, 1][None]))
     return P, W, fin_mean_coefficients(model.params)
 
 
