@@ -38,7 +38,6 @@ from auv_envs.vector.common import (
     UniformStreams,
     cos_sin_from_half_angle,
     parse_autoreset_mode,
-    reset_request,
 )
 
 __all__ = ["BAUVYawVectorEnv", "CommandTable", "parse_autoreset_mode"]
@@ -260,15 +259,12 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._truncate_in = self._step_limit
         self._done: np.ndarray | None = None  # rows that ended and wait for their reset
         self._rows = np.arange(n)
-        self._all_rows = np.ones(n, dtype=bool)
-        self._all_rows.flags.writeable = False  # the shared "_key" mask of every info entry
-        keys = step_info(*([0.0] * 6), (0.0,) * 4, *([0.0] * 4))
-        self._mask_keys = [f"_{key}" for key in keys if self.track_position or key not in ("X", "Y")]
         # Reference chunks: r(kT) of row i at k = chunk start + column; z[CMD] = r_k.
         self._chunk = np.zeros((n, REFERENCE_CHUNK))
         self._column = np.zeros(n, dtype=np.intp)
         self._chunk_base = self._rows * REFERENCE_CHUNK
         self._refill_in = REFERENCE_CHUNK - 1  # steps until a row reads its chunk's last sample
+        self._prefetch: np.ndarray | None = None  # rows whose next chunk is due (see step)
 
     # ------------------------------------------------------------------ per-row episodes
     @property
@@ -287,10 +283,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._W[:, :, i] = W[self._plant_rows] * self._row_scale
         self._fin_means_rows[:, i] = fin_means
 
-    def _begin_episodes(self, rows: np.ndarray, prefetch: np.ndarray | None = None) -> None:
+    def _begin_episodes(self, rows: np.ndarray) -> None:
         """Draw and start a new episode in each of ``rows`` (the single env's reset, per row).
 
-        ``prefetch``: rows whose reference chunk runs out at the next step (:meth:`_load_chunks`).
+        The chunks due in this step (``_prefetch``) are loaded with the new episodes' first ones.
         """
         spec_ids = self._spec_of_row[rows]
         groups = [(int(spec_ids[0]), rows)]
@@ -312,7 +308,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             spec = self._specs[sid]
             if isinstance(spec, RandomCommand):
                 self._table.assign_random(spec, group, u[:, -RandomCommand.N_UNIFORMS :])
-        self._load_chunks(rows, prefetch)
+        self._load_chunks(rows, self._prefetch)
+        self._prefetch = None
         z = self._z
         z[:CMD, rows] = 0.0
         z[CMD, rows] = self._chunk[rows, 0]
@@ -350,11 +347,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
         n = self.num_envs
-        seeds, mask = reset_request(n, seed, options, "BAUVYaw-v0")
-        rows = np.flatnonzero(mask)
-        for i in rows.tolist():
-            if seeds[i] is not None:
-                self._streams.seed(i, seeds[i])
+        rows, mask = self._rows_to_reset(seed, options, "BAUVYaw-v0")
         self._begin_episodes(rows)
         info = self._info(np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
         return self._observation(check_finite=True), info
@@ -399,9 +392,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._column += 1
         self._chunk.take(self._chunk_base + self._column, out=z[CMD])
         self._refill_in -= 1
-        prefetch = None  # loaded with this step's resets (one evaluation), or alone at the end
-        if self._refill_in <= 0:
-            prefetch = np.flatnonzero(self._column >= REFERENCE_CHUNK - 1)
+        if self._refill_in <= 0:  # loaded with this step's resets (one evaluation), or alone at the end
+            self._prefetch = np.flatnonzero(self._column >= REFERENCE_CHUNK - 1)
 
         npsi, nv, nr = z[PSI], z[V], z[R]
         reward, terminated = step_outcome(
@@ -427,41 +419,20 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         if any_terminated:
             truncated &= ~terminated
         if resetting is not None:  # NextStep: these rows only reset in this step
-            self._begin_episodes(resetting, prefetch)
-            prefetch = None
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            beta[resetting] = 0.0
-            saturated[resetting] = False
+            self._restart(resetting, reward, terminated, truncated, beta, saturated)
         obs = self._observation(check_finite=any_terminated)
         info = self._info(beta, saturated, None)
         done = terminated | truncated if any_terminated or any_truncated else None
         if done is not None and done.any():
-            if self.autoreset_mode == AutoresetMode.SAME_STEP:
-                rows = np.flatnonzero(done)
-                final_obs = np.full(self.num_envs, None, dtype=object)
-                for i in rows.tolist():
-                    final_obs[i] = obs[i].copy()
-                final_info = {key: (done if key.startswith("_") else value) for key, value in info.items()}
-                self._begin_episodes(rows, prefetch)
-                prefetch = None
-                obs = self._observation(check_finite=False)
-                beta, saturated = beta.copy(), saturated.copy()  # final_info holds the old arrays
-                beta[rows] = 0.0
-                saturated[rows] = False
-                info = self._info(beta, saturated, None)
-                info["final_obs"], info["_final_obs"] = final_obs, done
-                info["final_info"], info["_final_info"] = final_info, done
-            else:
-                self._mark_done(done)
-        if prefetch is not None:
-            self._load_chunks(prefetch[:0], prefetch)
+            obs, info = self._end_step(done, obs, info, beta, saturated)
+        if self._prefetch is not None:  # no reset in this step took the due chunks along
+            self._load_chunks(self._prefetch[:0], self._prefetch)
+            self._prefetch = None
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ helpers
 
-    def _observation(self, check_finite: bool) -> np.ndarray:
+    def _observation(self, check_finite: bool = False) -> np.ndarray:
         obs = np.ascontiguousarray(self._z[self._obs_rows].T, dtype=np.float32)
         # Non-finite rows only after a non-finite termination (as the single env).
         if check_finite and not np.isfinite(obs).all():
@@ -478,8 +449,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         )
         if not self.track_position:
             del info["X"], info["Y"]
-        info.update(dict.fromkeys(self._mask_keys, self._all_rows if mask is None else mask))
-        return info
+        return self._with_masks(info, mask)
 
     def close_extras(self, **kwargs: Any) -> None:
         self.single_env.close()

@@ -73,7 +73,13 @@ def parse_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
 
 
 class NativeVectorEnv(gym.vector.VectorEnv):
-    """Shared settings, action checks of the native vector environments (one NumPy step for all rows)."""
+    """Shared settings, action checks and autoreset rule of the native vector environments.
+
+    A subclass steps all rows with one set of NumPy operations and provides ``_streams``
+    (:class:`UniformStreams`), ``_k`` (step counter per row), ``_done`` (see
+    :meth:`_rows_to_restart`) and three hooks: ``_begin_episodes(rows)`` (draw and start new
+    episodes), ``_observation()`` and ``_info(control, saturated, mask)`` of the current state.
+    """
 
     def _configure(
         self,
@@ -102,7 +108,64 @@ class NativeVectorEnv(gym.vector.VectorEnv):
         if not isinstance(return_info, bool | np.bool_):
             raise TypeError(f"return_info must be a bool, got {return_info!r}")
         self.return_info = bool(return_info)
+        self._all_rows = np.ones(n, dtype=bool)
+        self._all_rows.flags.writeable = False  # the shared "_key" mask of every info entry
+        self._mask_keys: dict[tuple[str, ...], list[str]] = {}
         return n
+
+    def _rows_to_reset(
+        self, seed: int | Sequence[int | None] | None, options: dict[str, Any] | None, env_id: str
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, mask)`` of a ``reset(seed=..., options=...)``; the seeded rows' streams are reseeded."""
+        seeds, mask = reset_request(self.num_envs, seed, options, env_id)
+        rows = np.flatnonzero(mask)
+        for i in rows.tolist():
+            if seeds[i] is not None:
+                self._streams.seed(i, seeds[i])
+        return rows, mask
+
+    def _with_masks(self, info: dict[str, Any], mask: np.ndarray | None) -> dict[str, Any]:
+        """``info`` with Gymnasium's vector-info mask ``_key`` for every key (all rows if None)."""
+        names = tuple(info)
+        keys = self._mask_keys.get(names)
+        if keys is None:  # the key list is the same at every step: built once
+            keys = self._mask_keys[names] = [f"_{key}" for key in names]
+        info.update(dict.fromkeys(keys, self._all_rows if mask is None else mask))
+        return info
+
+    def _restart(self, rows: np.ndarray, *step_arrays: np.ndarray) -> None:
+        """NextStep: start the episodes of ``rows`` (ended at the previous step) in this step;
+        their step output is the reset's: zeros (reward, flags, control, saturation) in
+        ``step_arrays``."""
+        self._begin_episodes(rows)
+        for array in step_arrays:
+            array[rows] = 0
+
+    def _end_step(
+        self, done: np.ndarray, obs: np.ndarray, info: dict[str, Any], control: np.ndarray, saturated: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """The autoreset rule for the rows that ended in this step (``done`` has a True entry).
+
+        SameStep: they are reset now, the returned observation and info are the new episodes',
+        the last ones go to ``info["final_obs"]``/``info["final_info"]``. NextStep/Disabled:
+        they are remembered for the next step (or the next reset).
+        """
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:
+            self._mark_done(done)
+            return obs, info
+        rows = np.flatnonzero(done)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in rows.tolist():
+            final_obs[i] = obs[i].copy()
+        final_info = {key: (done if key.startswith("_") else value) for key, value in info.items()}
+        self._begin_episodes(rows)
+        control, saturated = control.copy(), saturated.copy()  # final_info holds the old arrays
+        control[rows] = 0.0
+        saturated[rows] = False
+        obs, info = self._observation(), self._info(control, saturated, None)
+        info["final_obs"], info["_final_obs"] = final_obs, done
+        info["final_info"], info["_final_info"] = final_info, done
+        return obs, info
 
     def _actions(self, actions: Any) -> np.ndarray:
         n = self.num_envs

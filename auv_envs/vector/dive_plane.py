@@ -23,7 +23,7 @@ from gymnasium.vector.utils import batch_space
 from auv_envs.envs import dive_plane as single
 from auv_envs.envs.dive_plane import DivePlaneEnv, episode_draws, episode_from_uniforms
 from auv_envs.models.remus import FEATURES, N_COEFFICIENTS, dynamics_coefficients
-from auv_envs.vector.common import NativeVectorEnv, UniformStreams, cos_sin_from_half_angle, reset_request
+from auv_envs.vector.common import NativeVectorEnv, UniformStreams, cos_sin_from_half_angle
 
 __all__ = ["DivePlaneVectorEnv"]
 
@@ -103,6 +103,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         # constant per row (a number, or drawn at each reset for depth="random").
         self._sequence = None if _is_constant(base.episode_command) else base.reference_sequence
         self._depth = np.full(n, base.reference_sequence[0])
+        self._r_k = self._reference()  # z_r(kT) of every row now (a new array at every step and reset)
 
     # ------------------------------------------------------------------ per-row episodes
     def _begin_episodes(self, rows: np.ndarray) -> None:
@@ -124,6 +125,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._X = self._X.copy()
         self._X[rows] = 0.0
         self._k[rows] = 0
+        self._r_k = self._reference()
         self._clear_done(rows)
 
     def _reference(self) -> np.ndarray:
@@ -138,15 +140,10 @@ class DivePlaneVectorEnv(NativeVectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
         n = self.num_envs
-        seeds, mask = reset_request(n, seed, options, "DivePlane-v0")
-        rows = np.flatnonzero(mask)
-        for i in rows.tolist():
-            if seeds[i] is not None:
-                self._streams.seed(i, seeds[i])
+        rows, mask = self._rows_to_reset(seed, options, "DivePlane-v0")
         self._begin_episodes(rows)
-        r_k = self._reference()
-        info = self._info(r_k, np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
-        return self._observation(r_k), info
+        info = self._info(np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
+        return self._observation(), info
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
@@ -168,7 +165,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._cos_th, self._sin_th = cos_th, sin_th
         self._state = new
         self._k = k1 = self._k + 1
-        r_k = self._reference()
+        self._r_k = r_k = self._reference()
         err = z - r_k
         e = err / self._depth_error_scale
         reward = -(e * e + self._fin_weight * a * a)
@@ -181,34 +178,12 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         if self.max_episode_steps is not None:
             truncated |= k1 >= self.max_episode_steps
         if resetting is not None:  # NextStep: these rows only reset in this step
-            self._begin_episodes(resetting)
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-            delta[resetting] = 0.0
-            saturated[resetting] = False
-            r_k = self._reference()
-        obs = self._observation(r_k)
-        info = self._info(r_k, delta, saturated, None)
+            self._restart(resetting, reward, terminated, truncated, delta, saturated)
+        obs = self._observation()
+        info = self._info(delta, saturated, None)
         done = terminated | truncated
         if done.any():
-            if self.autoreset_mode == AutoresetMode.SAME_STEP:
-                rows = np.flatnonzero(done)
-                final_obs = np.full(self.num_envs, None, dtype=object)
-                for i in rows.tolist():
-                    final_obs[i] = obs[i].copy()
-                final_info = {key: (done if key.startswith("_") else value) for key, value in info.items()}
-                self._begin_episodes(rows)
-                r_k = self._reference()
-                obs = self._observation(r_k)
-                delta, saturated = delta.copy(), saturated.copy()  # final_info holds the old arrays
-                delta[rows] = 0.0
-                saturated[rows] = False
-                info = self._info(r_k, delta, saturated, None)
-                info["final_obs"], info["_final_obs"] = final_obs, done
-                info["final_info"], info["_final_info"] = final_info, done
-            else:
-                self._mark_done(done)
+            obs, info = self._end_step(done, obs, info, delta, saturated)
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ helpers
@@ -258,11 +233,11 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             x = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
         return x
 
-    def _observation(self, r_k: np.ndarray) -> np.ndarray:
+    def _observation(self) -> np.ndarray:
         x = self._state
         obs = np.empty((self.num_envs, 6), dtype=np.float32)
         obs[:, :4] = x.T
-        obs[:, 4] = r_k
+        obs[:, 4] = self._r_k
         obs[:, 5] = self._U
         w, q, z, th = x
         inside = (np.abs(w) < 20.0) & (np.abs(q) < 20.0) & (np.abs(z) < 1e4) & (np.abs(th) < np.pi)  # NaN: False
@@ -271,13 +246,11 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             obs[rows] = np.clip(np.nan_to_num(obs[rows], nan=0.0), -self._high, self._high)
         return obs
 
-    def _info(
-        self, r_k: np.ndarray, delta: np.ndarray, saturated: np.ndarray, mask: np.ndarray | None
-    ) -> dict[str, Any]:
+    def _info(self, delta: np.ndarray, saturated: np.ndarray, mask: np.ndarray | None) -> dict[str, Any]:
         if not self.return_info:
             return {}
-        n = self.num_envs
         w, q, z, th = self._state
+        r_k = self._r_k
         info = {
             "time": self._k * self.T,
             "z": z.copy(),
@@ -292,11 +265,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             "U": self._U.copy(),
             "X": self._X,
         }
-        if mask is None:
-            mask = np.ones(n, dtype=bool)
-        for key in list(info):
-            info[f"_{key}"] = mask
-        return info
+        return self._with_masks(info, mask)
 
     def close_extras(self, **kwargs: Any) -> None:
         self.single_env.close()
