@@ -289,10 +289,15 @@ class AdaptivePolicy(Policy):
         super().reset()
         self._history.clear()
 
-    def _count_saturation(self, saturated: np.ndarray) -> None:
+    def _clip_bias(self, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(applied, saturated)``: the bias the fins can apply (``|beta| <= max_bias``) per row,
+        and where it differs from the commanded one (counted in ``diagnostics``)."""
+        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
+        saturated = applied != beta
         count = np.count_nonzero(saturated)
         if count:
             self.diagnostics["saturation_events"] += count
+        return applied, saturated
 
 
 class DirectMRAC(AdaptivePolicy):
@@ -350,8 +355,7 @@ class DirectMRAC(AdaptivePolicy):
         )
         w = self.regressor(observation, state)
         beta = rowdot(theta, w)  # with theta(k)
-        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
-        saturated = applied != beta
+        applied, saturated = self._clip_bias(beta)
         if self._history.enabled:
             self._history.record(
                 theta=theta,
@@ -363,7 +367,6 @@ class DirectMRAC(AdaptivePolicy):
                 saturated=saturated,
                 step=state["step"],
             )
-        self._count_saturation(saturated)
         state["theta"], state["rho"] = theta_next, rho_next
         state[self.regressor_key], state["beta_prev"] = w, applied
         state["step"] = state["step"] + 1.0

@@ -247,8 +247,7 @@ class IndirectAdaptive(AdaptivePolicy):
         e_r = y_m - psi
         gains = controller @ self._gain_G + self._gain_g0  # (l, d_a) of (6.27)
         beta = rowdot(gains, z[:, 9:17]) + controller[:, 6] * e_r  # (6.28)
-        applied = np.minimum(np.maximum(beta, -self.max_bias), self.max_bias)
-        saturated = applied != beta
+        applied, saturated = self._clip_bias(beta)
         fallback = ~ok
         if self._history.enabled:
             self._history.record(
@@ -265,7 +264,6 @@ class IndirectAdaptive(AdaptivePolicy):
         failures = np.count_nonzero(fallback)
         if failures:
             self.diagnostics["fallback_events"] += failures
-        self._count_saturation(saturated)
         accepted_max = float(condition.max() if not failures else np.max(np.where(ok, condition, 0.0)))
         if accepted_max > self.diagnostics["max_condition"]:
             self.diagnostics["max_condition"] = accepted_max

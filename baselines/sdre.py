@@ -285,6 +285,15 @@ class _SDREBase(Policy):
             return SDCForm(s.A[None], s.B[None], s.d[None])
         return sdc_form(observation[:, :4], coefficients)
 
+    def initial_state(self, n: int) -> ControllerState:
+        """Error integral x_s1 (3.12), its previous error sample, and the last good gain per row."""
+        return {
+            "x_s1": np.zeros(n),
+            "previous_error": np.zeros(n),
+            "started": np.zeros(n, dtype=bool),
+            "gain": np.tile(self.K0, (n, 1)),
+        }
+
     def _error_integral(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
         """Trapezoidal update of x_s1 (3.12) from the previous and the current sampled error."""
         e = observation[:, 2] - observation[:, 4]
@@ -359,14 +368,6 @@ class SDRE(_SDREBase):
         self._Q1_batch = self.Q1[None]
         self.K0 = self._origin_gain()
 
-    def initial_state(self, n: int) -> ControllerState:
-        return {
-            "x_s1": np.zeros(n),
-            "previous_error": np.zeros(n),
-            "started": np.zeros(n, dtype=bool),
-            "gain": np.tile(self.K0, (n, 1)),
-        }
-
     def _pair(
         self, observation: np.ndarray, x_s2: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -422,14 +423,9 @@ class ConstrainedSDRE(_SDREBase):
         self.K0 = self._origin_gain()
 
     def initial_state(self, n: int) -> ControllerState:
-        return {
-            "x_s1": np.zeros(n),
-            "previous_error": np.zeros(n),
-            "started": np.zeros(n, dtype=bool),
-            "x_s2": np.zeros(n),
-            "slack_rate": np.zeros(n),
-            "gain": np.tile(self.K0, (n, 1)),
-        }
+        state = super().initial_state(n)
+        state.update(x_s2=np.zeros(n), slack_rate=np.zeros(n))  # the slack variable (3.28)
+        return state
 
     def _pair(
         self, observation: np.ndarray, x_s2: np.ndarray | None
