@@ -258,11 +258,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._step_limit = min(self.n_steps, self.max_episode_steps or self.n_steps)
         self._truncate_in = self._step_limit
         self._done: np.ndarray | None = None  # rows that ended and wait for their reset
-        self._rows = np.arange(n)
         # Reference chunks: r(kT) of row i at k = chunk start + column; z[CMD] = r_k.
         self._chunk = np.zeros((n, REFERENCE_CHUNK))
         self._column = np.zeros(n, dtype=np.intp)
-        self._chunk_base = self._rows * REFERENCE_CHUNK
+        self._chunk_base = np.arange(n) * REFERENCE_CHUNK
         self._refill_in = REFERENCE_CHUNK - 1  # steps until a row reads its chunk's last sample
         self._prefetch: np.ndarray | None = None  # rows whose next chunk is due (see step)
 

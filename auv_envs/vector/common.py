@@ -151,7 +151,7 @@ class NativeVectorEnv(gym.vector.VectorEnv):
         they are remembered for the next step (or the next reset).
         """
         if self.autoreset_mode != AutoresetMode.SAME_STEP:
-            self._mark_done(done)
+            self._done = done  # read by _rows_to_restart
             return obs, info
         rows = np.flatnonzero(done)
         final_obs = np.full(self.num_envs, None, dtype=object)
@@ -185,10 +185,6 @@ class NativeVectorEnv(gym.vector.VectorEnv):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
         return a
-
-    def _mark_done(self, done: np.ndarray) -> None:
-        """Remember the rows that ended in this step (``done`` has a True entry; not SameStep)."""
-        self._done = done
 
     def _clear_done(self, rows: np.ndarray) -> None:
         """Rows ``rows`` start new episodes: they are no longer waiting for a reset."""
