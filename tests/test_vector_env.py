@@ -230,6 +230,28 @@ def test_return_info_false_gives_the_same_trajectories_without_info(env_id: str)
     assert tr2.all() and all(np.array_equal(a, b) for a, b in zip(info1["final_obs"], info2["final_obs"], strict=True))
 
 
+
+@pytest.mark.parametrize("env_id", ["BAUVYaw-v0", "DivePlane-v0"])
+def test_returned_arrays_are_fresh(env_id: str) -> None:
+    """The envs reuse work buffers: no returned array may alias another, a later step's, or the state."""
+    venv = gym.make_vec(env_id, num_envs=N, autoreset_mode="SameStep", duration=1.0)
+    twin = gym.make_vec(env_id, num_envs=N, autoreset_mode="SameStep", duration=1.0)
+    venv.reset(seed=3)
+    twin.reset(seed=3)
+    previous: list[np.ndarray] = []
+    for act in random_actions(int(round(1.0 / venv.T)), 0.5):
+        obs, reward, terminated, truncated, info = venv.step(act)
+        np.testing.assert_array_equal(obs, twin.step(act)[0])  # the scribbles below did not feed back
+        arrays = [obs, reward, terminated, truncated]
+        arrays += [v for k, v in info.items() if not k.startswith("_") and not k.startswith("final")]
+        for i, a in enumerate(arrays):
+            assert not any(np.shares_memory(a, b) for b in arrays[i + 1 :] + previous), i
+        for a in arrays:
+            a[...] = 1
+        previous = arrays
+    assert obs.shape == (N, venv.single_observation_space.shape[0]) and obs.dtype == np.float32
+
+
 def test_time_limit_and_max_episode_steps_inside() -> None:
     venv = gym.make_vec("BAUVYaw-v0", num_envs=2, command=SetPoint(0.1, 0.5), max_episode_steps=5)
     single = gym.make("BAUVYaw-v0", command=SetPoint(0.1, 0.5), max_episode_steps=5)

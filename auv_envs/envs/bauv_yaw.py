@@ -29,6 +29,7 @@ __all__ = [
     "draw_episode",
     "episode_draws",
     "fin_mean_coefficients",
+    "info_load_coefficients",
     "step_info",
     "step_outcome",
     "true_plant_from_uniforms",
@@ -275,7 +276,7 @@ class BAUVYawEnv(gym.Env):
         )
         self._node_step = self.T / (len(sd.node_maps) + 1)
         self._wave_omega = 2.0 * math.pi * model.wave.frequency if model.wave is not None else 0.0
-        self._fin_means = fin_mean_coefficients(model.params)
+        self._load_coefficients = info_load_coefficients(model.params)
         self._U = model.params.U
 
     def _start_episode(self, command: Any) -> None:
@@ -383,6 +384,7 @@ class BAUVYawEnv(gym.Env):
 
     def _info(self, beta: float, saturated: bool) -> dict[str, Any]:
         k = self._k
+        slope, offset = self._load_coefficients
         return step_info(
             k * self.T,
             self._psi,
@@ -390,7 +392,7 @@ class BAUVYawEnv(gym.Env):
             self._r[k],
             beta,
             saturated,
-            self._fin_means,
+            tuple(s * beta + o for s, o in zip(slope, offset, strict=True)),
             self._v,
             self._yaw_rate,
             self._X,
@@ -521,6 +523,16 @@ def fin_mean_coefficients(params: BAUVParameters) -> tuple[float, float, float, 
     )
 
 
+def info_load_coefficients(params: BAUVParameters) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """``(slope, offset)``: ``info``'s ``(bias_deg, force, moment) = slope * beta + offset``.
+
+    The bias in degrees and the cycle-mean fin force [N] and moment [N m] (2.5), one affine
+    formula so that the vector env computes all three for all rows in one product.
+    """
+    F0, F1, M0, M1 = fin_mean_coefficients(params)
+    return (1.0 / DEG, F1, M1), (0.0, F0, M0)
+
+
 def step_info(
     time: Any,
     psi: Any,
@@ -528,14 +540,17 @@ def step_info(
     command: Any,
     beta: Any,
     saturated: Any,
-    fin_means: tuple[Any, Any, Any, Any],
+    loads: tuple[Any, Any, Any],
     v: Any,
     yaw_rate: Any,
     X: Any,
     Y: Any,
 ) -> dict[str, Any]:
-    """The ``info`` dict (keys listed in the class docstring) from the state after a step or reset."""
-    F0, F1, M0, M1 = fin_means
+    """The ``info`` dict (keys listed in the class docstring) from the state after a step or reset.
+
+    ``loads`` is ``(bias_deg, force, moment)`` from :func:`info_load_coefficients`.
+    """
+    bias_deg, force, moment = loads
     return {
         "time": time,
         "psi": psi,
@@ -543,10 +558,10 @@ def step_info(
         "command": command,
         "error": psi - reference,
         "bias": beta,
-        "bias_deg": beta / DEG,
+        "bias_deg": bias_deg,
         "bias_saturated": saturated,
-        "force": F0 + beta * F1,
-        "moment": M0 + beta * M1,
+        "force": force,
+        "moment": moment,
         "v": v,
         "yaw_rate": yaw_rate,
         "X": X,

@@ -26,17 +26,17 @@ from auv_envs.envs.bauv_yaw import (
     SATURATION_THRESHOLD,
     BAUVYawEnv,
     episode_draws,
-    fin_mean_coefficients,
+    info_load_coefficients,
     step_info,
     step_outcome,
     true_plant_from_uniforms,
 )
 from auv_envs.models.bauv import PLANT_FACTOR_NAMES, BAUVYawModel, perturb_parameters
 from auv_envs.references import COMMAND_KINDS, RandomCommand, make_command
+from auv_envs.trig import cos_sin_from_half_angle
 from auv_envs.vector.common import (
     NativeVectorEnv,
     UniformStreams,
-    cos_sin_from_half_angle,
     parse_autoreset_mode,
 )
 
@@ -207,7 +207,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         else:
             self.true_models = [base.true_model] * n
         self._per_row_plants = per_row_plants or self.plant_uncertainty > 0.0
-        P, W, fin_means = _plant_arrays(base.true_model)
+        P, W, loads = _plant_arrays(base.true_model)
         N = (P.shape[0] - 1) // 2
         # Rows of the step's product Y = P z: the sway speeds at the N nodes, the next yaw rate and
         # heading (so Y[N-1:N+2] is the next (v, r, psi)), then half the node headings (for
@@ -223,14 +223,17 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         cols = n if self._per_row_plants else 1
         self._P = np.repeat(P[:, :, None], cols, axis=2)  # (rows, 7, cols): the maps on z's rows
         self._W = np.repeat(W[:, :, None], cols, axis=2)  # (rows, 2, cols): on the wave's (sin, cos)
-        self._fin_means_rows = np.repeat(np.array(fin_means)[:, None], cols, axis=1)  # (4, cols)
+        # info's (bias_deg, force, moment) = slope * beta + offset, per row ((3, n) even when the
+        # plants are shared: a broadcast (3, 1) operand costs more than the whole arrays).
+        self._load_slope = np.repeat(np.array(loads[0])[:, None], n, axis=1)
+        self._load_offset = np.repeat(np.array(loads[1])[:, None], n, axis=1)
         self._U = base.true_model.params.U
         if per_row_plants:
             for i, model in enumerate(self.true_models):
                 self._set_plant(i, model)
         self._P2 = self._P[:, :, 0]  # the shared matrix (used when not per row)
+        self._Y = np.empty((self._P.shape[0], n))  # the step's product P z (reused: it stays in cache)
         self._W2 = self._W[:, :, 0]
-        self._fin_means = fin_means if not self._per_row_plants else tuple(self._fin_means_rows)
         self._wave_omega = 2.0 * math.pi * self.wave.frequency if self.wave is not None else 0.0
 
         # Position (2.7): the single env's trapezoidal rule over the N nodes, as one matrix
@@ -258,10 +261,11 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._step_limit = min(self.n_steps, self.max_episode_steps or self.n_steps)
         self._truncate_in = self._step_limit
         self._done: np.ndarray | None = None  # rows that ended and wait for their reset
-        # Reference chunks: r(kT) of row i at k = chunk start + column; z[CMD] = r_k.
+        # Reference chunks: r(kT) of row i at k = chunk start + j in _chunk[i, j]; z[CMD] = r_k is
+        # the entry at the flat index _chunk_index[i] = _chunk_base[i] + j.
         self._chunk = np.zeros((n, REFERENCE_CHUNK))
-        self._column = np.zeros(n, dtype=np.intp)
         self._chunk_base = np.arange(n) * REFERENCE_CHUNK
+        self._chunk_index = self._chunk_base.copy()
         self._refill_in = REFERENCE_CHUNK - 1  # steps until a row reads its chunk's last sample
         self._prefetch: np.ndarray | None = None  # rows whose next chunk is due (see step)
 
@@ -277,10 +281,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     def _set_plant(self, i: int, model: BAUVYawModel) -> None:
         if model.params.U != self._U:
             raise ValueError(f"all rows must share the forward speed U = {self._U} m/s, got {model.params.U}")
-        P, W, fin_means = _plant_arrays(model)
+        P, W, (slope, offset) = _plant_arrays(model)
         self._P[:, :, i] = P[self._plant_rows] * self._row_scale
         self._W[:, :, i] = W[self._plant_rows] * self._row_scale
-        self._fin_means_rows[:, i] = fin_means
+        self._load_slope[:, i], self._load_offset[:, i] = slope, offset
 
     def _begin_episodes(self, rows: np.ndarray) -> None:
         """Draw and start a new episode in each of ``rows`` (the single env's reset, per row).
@@ -335,10 +339,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             start = np.concatenate((np.zeros(len(rows)), self._k[prefetch] + 1.0))
             rows = np.concatenate((rows, prefetch))
         self._chunk[rows] = self._table.evaluate(rows, start, self.T)
-        self._column[rows] = 0
+        self._chunk_index[rows] = self._chunk_base[rows]  # sample 0
         if prefetch is not None and len(prefetch):
-            self._column[prefetch] = -1  # the next step reads column 0
-        self._refill_in = REFERENCE_CHUNK - 1 - int(self._column.max())
+            self._chunk_index[prefetch] -= 1  # the next step reads sample 0 (the index grows by 1 per step)
+        self._refill_in = REFERENCE_CHUNK - 1 - int((self._chunk_index - self._chunk_base).max())
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -364,10 +368,11 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         N = self._n_nodes
         # The true plant's exact maps (4.6) from x[k] to the N position nodes kT + jT/N (the last
         # is x[k+1]): one affine map per row on z = (v, r, psi, beta, 1).
+        Y = self._Y
         if self._per_row_plants:
-            Y = np.einsum("rkn,kn->rn", self._P, z)
+            np.einsum("rkn,kn->rn", self._P, z, out=Y)
         else:
-            Y = self._P2 @ z
+            np.matmul(self._P2, z, out=Y)
         if self._wave_omega:
             wt = self._wave_omega * (self._k * self.T)
             s, c = np.sin(wt), np.cos(wt)
@@ -388,11 +393,11 @@ class BAUVYawVectorEnv(NativeVectorEnv):
 
         # Reference: y_m[k+1] = r[k] (W_m = 1/z), r[k+1] from the row's chunk.
         z[REF] = z[CMD]
-        self._column += 1
-        self._chunk.take(self._chunk_base + self._column, out=z[CMD])
+        self._chunk_index += 1
+        self._chunk.take(self._chunk_index, out=z[CMD])
         self._refill_in -= 1
         if self._refill_in <= 0:  # loaded with this step's resets (one evaluation), or alone at the end
-            self._prefetch = np.flatnonzero(self._column >= REFERENCE_CHUNK - 1)
+            self._prefetch = np.flatnonzero(self._chunk_index - self._chunk_base >= REFERENCE_CHUNK - 1)
 
         npsi, nv, nr = z[PSI], z[V], z[R]
         reward, terminated = step_outcome(
@@ -432,7 +437,9 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     # ------------------------------------------------------------------ helpers
 
     def _observation(self, check_finite: bool = False) -> np.ndarray:
-        obs = np.ascontiguousarray(self._z[self._obs_rows].T, dtype=np.float32)
+        # The cast of z's rows, transposed: (num_envs, n_obs) in column-major order (a C-order
+        # copy would cost four times as much: a strided transpose).
+        obs = self._z[self._obs_rows].T.astype(np.float32)
         # Non-finite rows only after a non-finite termination (as the single env).
         if check_finite and not np.isfinite(obs).all():
             obs = np.nan_to_num(obs, nan=0.0, posinf=np.finfo(np.float32).max, neginf=np.finfo(np.float32).min)
@@ -442,10 +449,11 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         if not self.return_info:
             return {}
         x = self._z[: REF + 1].copy()  # one copy; the entries are its (independent) rows
+        loads = self._load_slope * beta
+        loads += self._load_offset
         XY = self._XY
-        info = step_info(
-            self._k * self.T, x[PSI], x[REF], x[CMD], beta, saturated, self._fin_means, x[V], x[R], XY[0], XY[1]
-        )
+        loads = (loads[0], loads[1], loads[2])  # rows by index: unpacking iterates (2x dearer)
+        info = step_info(self._k * self.T, x[PSI], x[REF], x[CMD], beta, saturated, loads, x[V], x[R], XY[0], XY[1])
         if not self.track_position:
             del info["X"], info["Y"]
         return self._with_masks(info, mask)
@@ -534,8 +542,8 @@ class CommandTable:
         return out
 
 
-def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
-    """``(P (R, 7), W (R, 2), fin means (F0, F1, M0, M1))`` of one true plant for the batched step.
+def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[tuple[float, ...], tuple[float, ...]]]:
+    """``(P (R, 7), W (R, 2), info loads (slope, offset))`` of one true plant for the batched step.
 
     Rows of ``P``/``W``: heading at the N position nodes ``kT + jT/N`` (j = 1..N, the last is
     the next sample), sway speed at the same nodes, then the next yaw rate; columns of ``P``
@@ -552,7 +560,7 @@ def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[fl
     P = np.zeros((2 * N + 1, 7))
     P[:, list(INPUTS)] = np.concatenate((AB[:, 2], AB[:, 0], AB[-1, 1][None]))  # psi nodes, v nodes, next r
     W = np.concatenate((E[:, 2], E[:, 0], E[-1, 1][None]))
-    return P, W, fin_mean_coefficients(model.params)
+    return P, W, info_load_coefficients(model.params)
 
 
 @functools.cache

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -10,7 +11,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
-__all__ = ["NativeVectorEnv", "UniformStreams", "cos_sin_from_half_angle", "parse_autoreset_mode", "reset_request"]
+__all__ = ["NativeVectorEnv", "UniformStreams", "parse_autoreset_mode", "reset_request"]
 
 #: Uniform draws buffered per row (a BAUV reset takes at most 16, a DivePlane reset 16).
 STREAM_BUFFER = 256
@@ -43,22 +44,6 @@ def reset_request(
     elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,) and mask.any()):
         raise ValueError(f"options['reset_mask'] must be a bool numpy array of shape ({n},) with a True entry")
     return seeds, mask
-
-
-def cos_sin_from_half_angle(half: np.ndarray, cos_out: np.ndarray, sin_out: np.ndarray) -> None:
-    """``cos(2 h)`` and ``sin(2 h)`` of the array ``half = h`` into ``cos_out``/``sin_out``.
-
-    From ``t = tan(h)``: ``D = 2 / (1 + t^2)``, ``cos = D - 1``, ``sin = t D``; within 2 ulp of
-    ``np.cos``/``np.sin`` (the identity is exact; ``|t| <= 1.7e16`` for float64 ``h``, so no
-    overflow). The vector envs' steps use it because NumPy's float64 ``tan`` is vectorized where
-    ``sin``/``cos`` are not: one call plus four array operations cost a third of the two calls.
-    """
-    t = np.tan(half)
-    D = t * t
-    D += 1.0
-    np.divide(2.0, D, out=D)
-    np.subtract(D, 1.0, out=cos_out)
-    np.multiply(t, D, out=sin_out)
 
 
 def parse_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
@@ -110,7 +95,7 @@ class NativeVectorEnv(gym.vector.VectorEnv):
         self.return_info = bool(return_info)
         self._all_rows = np.ones(n, dtype=bool)
         self._all_rows.flags.writeable = False  # the shared "_key" mask of every info entry
-        self._mask_keys: dict[tuple[str, ...], list[str]] = {}
+        self._all_masks: dict[tuple[str, ...], dict[str, np.ndarray]] = {}  # info keys -> {"_key": all rows}
         return n
 
     def _rows_to_reset(
@@ -127,10 +112,10 @@ class NativeVectorEnv(gym.vector.VectorEnv):
     def _with_masks(self, info: dict[str, Any], mask: np.ndarray | None) -> dict[str, Any]:
         """``info`` with Gymnasium's vector-info mask ``_key`` for every key (all rows if None)."""
         names = tuple(info)
-        keys = self._mask_keys.get(names)
-        if keys is None:  # the key list is the same at every step: built once
-            keys = self._mask_keys[names] = [f"_{key}" for key in names]
-        info.update(dict.fromkeys(keys, self._all_rows if mask is None else mask))
+        masks = self._all_masks.get(names)
+        if masks is None:  # the key list is the same at every step: built once
+            masks = self._all_masks[names] = dict.fromkeys([f"_{key}" for key in names], self._all_rows)
+        info.update(masks if mask is None else dict.fromkeys(masks, mask))
         return info
 
     def _restart(self, rows: np.ndarray, *step_arrays: np.ndarray) -> None:
@@ -181,7 +166,9 @@ class NativeVectorEnv(gym.vector.VectorEnv):
             if arr.shape not in ((n, 1), (n,)):
                 raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), values in [-1, 1]; got {arr.shape}")
             a = arr.reshape(n).copy()
-        if not np.isfinite(a).all():
+        # A finite sum means every entry is finite (inf or NaN anywhere makes it inf or NaN); the
+        # elementwise test, 2x dearer, only runs when it is not (or when the sum overflowed).
+        if not math.isfinite(a.sum()) and not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"actions must be finite (shape ({n}, 1), values in [-1, 1]); rows {bad[:10]} are not")
         return a

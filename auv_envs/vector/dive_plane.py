@@ -23,7 +23,8 @@ from gymnasium.vector.utils import batch_space
 from auv_envs.envs import dive_plane as single
 from auv_envs.envs.dive_plane import DivePlaneEnv, episode_draws, episode_from_uniforms
 from auv_envs.models.remus import FEATURES, N_COEFFICIENTS, dynamics_coefficients
-from auv_envs.vector.common import NativeVectorEnv, UniformStreams, cos_sin_from_half_angle
+from auv_envs.trig import cos_sin_from_half_angle
+from auv_envs.vector.common import NativeVectorEnv, UniformStreams
 
 __all__ = ["DivePlaneVectorEnv"]
 
