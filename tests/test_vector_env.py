@@ -230,7 +230,6 @@ def test_return_info_false_gives_the_same_trajectories_without_info(env_id: str)
     assert tr2.all() and all(np.array_equal(a, b) for a, b in zip(info1["final_obs"], info2["final_obs"], strict=True))
 
 
-
 @pytest.mark.parametrize("env_id", ["BAUVYaw-v0", "DivePlane-v0"])
 def test_returned_arrays_are_fresh(env_id: str) -> None:
     """The envs reuse work buffers: no returned array may alias another, a later step's, or the state."""

@@ -26,7 +26,10 @@ from auv_envs.scenarios import Scenario, get_scenario
 
 __all__ = [
     "BAUVYawEnv",
+    "batched_step_outcome",
     "draw_episode",
+    "early_end_reward",
+    "envelope_bounds",
     "episode_draws",
     "fin_mean_coefficients",
     "info_load_coefficients",
@@ -390,6 +393,7 @@ class BAUVYawEnv(gym.Env):
             self._psi,
             self._ym[k],
             self._r[k],
+            self._psi - self._ym[k],
             beta,
             saturated,
             tuple(s * beta + o for s, o in zip(slope, offset, strict=True)),
@@ -463,50 +467,77 @@ def draw_episode(
     return model, command
 
 
+def envelope_bounds(max_heading_error: float) -> tuple[float, float, float]:
+    """Bounds of ``(|error|, |v|, |yaw_rate|)`` [rad, m/s, rad/s]: the validity envelope of the
+    linearized model; a step that leaves it (or a non-finite state) ends the episode."""
+    return (max_heading_error, MAX_SWAY_SPEED, MAX_YAW_RATE)
+
+
 def step_outcome(
-    error: Any,
-    action: Any,
-    v: Any,
-    yaw_rate: Any,
-    finite: Any,
-    steps_left: Any,
+    error: float,
+    action: float,
+    v: float,
+    yaw_rate: float,
+    finite: bool,
+    steps_left: int,
     error_scale: float,
     bias_weight: float,
     max_heading_error: float,
-) -> tuple[Any, Any]:
+) -> tuple[float, bool]:
     """``(reward, terminated)`` of a step (see "Rewards" and "Episode End" of :class:`BAUVYawEnv`).
 
     ``error`` is ``psi[(k+1)T] - y_m[(k+1)T]``, ``v``/``yaw_rate`` the new state, ``finite`` whether
-    the new state is finite, ``steps_left`` = ``n_steps - (k+1)``. Floats (with ``finite`` a bool)
-    or arrays of rows (``finite`` a bool array, or None: derived from the other arrays).
+    the new state is finite, ``steps_left`` = ``n_steps - (k+1)``. :func:`batched_step_outcome`
+    is the same rule for arrays of rows.
     """
-    bound = max_heading_error / error_scale
-    if not isinstance(error, np.ndarray):
-        q = error / error_scale
-        reward = -(q * q + bias_weight * action * action)
-    else:  # the same values for arrays, in place: -(w a) a - q q is -(q q + (w a) a) bit for bit
-        reward = error / error_scale
-        reward *= reward
-        effort = action * -bias_weight
-        effort *= action
-        np.subtract(effort, reward, out=reward)
-    if isinstance(finite, bool):
-        terminated = (
-            (not finite) or abs(error) > max_heading_error or abs(v) > MAX_SWAY_SPEED or abs(yaw_rate) > MAX_YAW_RATE
-        )
-        if terminated:  # charge the remaining steps at the bound's cost: ending early never pays
-            reward = (reward if finite else -bound * bound) - bound * bound * steps_left
-        return reward, terminated
-    # Arrays (``finite`` may be None): NaN fails every "<=", so these tests also end non-finite rows.
-    inside = (abs(error) <= max_heading_error) & (abs(v) <= MAX_SWAY_SPEED) & (abs(yaw_rate) <= MAX_YAW_RATE)
-    if finite is not None:
-        inside &= finite
-    terminated = ~inside
-    if terminated.any():
-        if finite is None:
-            finite = np.isfinite(error) & np.isfinite(v) & np.isfinite(yaw_rate)
-        reward = np.where(terminated, np.where(finite, reward, -bound * bound) - bound * bound * steps_left, reward)
+    q = error / error_scale
+    reward = -(q * q + bias_weight * action * action)
+    e_max, v_max, r_max = envelope_bounds(max_heading_error)
+    terminated = (not finite) or abs(error) > e_max or abs(v) > v_max or abs(yaw_rate) > r_max
+    if terminated:
+        reward = float(early_end_reward(reward, finite, steps_left, max_heading_error / error_scale))
     return reward, terminated
+
+
+def early_end_reward(reward: Any, finite: Any, steps_left: Any, bound: float) -> Any:
+    """The reward of a terminating step: the remaining steps are charged at the error bound's cost
+    (``bound = max_heading_error / error_scale``), so ending early never pays; a non-finite step
+    itself costs the bound too. Floats or arrays."""
+    return np.where(finite, reward, -bound * bound) - bound * bound * steps_left
+
+
+def batched_step_outcome(
+    rows: np.ndarray,
+    action: np.ndarray,
+    steps_done: np.ndarray,
+    n_steps: int,
+    error_scale: float,
+    bias_weight: float,
+    bounds: np.ndarray,
+    max_heading_error: float,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`step_outcome` for ``n`` rows: ``(reward, terminated, any terminated)``.
+
+    ``rows`` is the ``(3, n)`` array of ``(error, v, yaw_rate)``, ``bounds`` the
+    :func:`envelope_bounds` as a ``(3, n)`` array (one comparison for all rows; a broadcast
+    ``(3, 1)`` costs more), ``steps_done`` the rows' step counts ``k+1`` (``steps_left = n_steps -
+    (k+1)`` is formed only if a row terminated). The values equal the float rule's bit for bit.
+    """
+    error = rows[0]
+    # -(w a) a - q q, in place, is the float rule's -(q q + w a a) bit for bit.
+    reward = error / error_scale
+    reward *= reward
+    effort = action * -bias_weight
+    effort *= action
+    np.subtract(effort, reward, out=reward)
+    # NaN fails "<=", so the envelope test also ends the rows whose state is not finite.
+    terminated = ~(np.abs(rows) <= bounds).all(axis=0)
+    ended = bool(terminated.any())
+    if ended:
+        finite = np.isfinite(rows).all(axis=0)
+        end = early_end_reward(reward, finite, n_steps - steps_done, max_heading_error / error_scale)
+        reward = np.where(terminated, end, reward)
+    return reward, terminated, ended
 
 
 def fin_mean_coefficients(params: BAUVParameters) -> tuple[float, float, float, float]:
@@ -538,6 +569,7 @@ def step_info(
     psi: Any,
     reference: Any,
     command: Any,
+    error: Any,
     beta: Any,
     saturated: Any,
     loads: tuple[Any, Any, Any],
@@ -548,7 +580,8 @@ def step_info(
 ) -> dict[str, Any]:
     """The ``info`` dict (keys listed in the class docstring) from the state after a step or reset.
 
-    ``loads`` is ``(bias_deg, force, moment)`` from :func:`info_load_coefficients`.
+    ``error`` is ``psi - reference``, ``loads`` is ``(bias_deg, force, moment)`` from
+    :func:`info_load_coefficients`.
     """
     bias_deg, force, moment = loads
     return {
@@ -556,7 +589,7 @@ def step_info(
         "psi": psi,
         "reference": reference,
         "command": command,
-        "error": psi - reference,
+        "error": error,
         "bias": beta,
         "bias_deg": bias_deg,
         "bias_saturated": saturated,

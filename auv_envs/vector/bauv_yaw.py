@@ -25,10 +25,11 @@ from gymnasium.vector.utils import batch_space
 from auv_envs.envs.bauv_yaw import (
     SATURATION_THRESHOLD,
     BAUVYawEnv,
+    batched_step_outcome,
+    envelope_bounds,
     episode_draws,
     info_load_coefficients,
     step_info,
-    step_outcome,
     true_plant_from_uniforms,
 )
 from auv_envs.models.bauv import PLANT_FACTOR_NAMES, BAUVYawModel, perturb_parameters
@@ -45,7 +46,8 @@ __all__ = ["BAUVYawVectorEnv", "CommandTable", "parse_autoreset_mode"]
 #: Reference samples r(kT) computed per row at a time (at a reset, then every REFERENCE_CHUNK steps).
 REFERENCE_CHUNK = 32
 # Rows of the state matrix z (one column per env): the observation is a slice of it.
-V, R, PSI, CMD, REF, BETA, ONE = range(7)
+# (ERR = psi - y_m sits next to v, r: the envelope test is one comparison on z[ERR : PSI].)
+ERR, V, R, PSI, CMD, REF, BETA, ONE = range(8)
 INPUTS = (V, R, PSI, BETA, ONE)  # what the sampled-data maps act on
 
 
@@ -163,6 +165,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self.wave = base.wave
         self._error_scale, self._bias_weight = base.error_scale, base.bias_weight
         self._max_heading_error = base.max_heading_error
+        self._envelope = np.repeat(np.array(envelope_bounds(base.max_heading_error))[:, None], n, axis=1)
 
         # Per-row commands; the observation bounds are the union over the rows' settings.
         high = base.observation_space.high
@@ -221,7 +224,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._n_nodes = N
         P, W = P[self._plant_rows] * self._row_scale, W[self._plant_rows] * self._row_scale
         cols = n if self._per_row_plants else 1
-        self._P = np.repeat(P[:, :, None], cols, axis=2)  # (rows, 7, cols): the maps on z's rows
+        self._P = np.repeat(P[:, :, None], cols, axis=2)  # (rows, 8, cols): the maps on z's rows
         self._W = np.repeat(W[:, :, None], cols, axis=2)  # (rows, 2, cols): on the wave's (sin, cos)
         # info's (bias_deg, force, moment) = slope * beta + offset, per row ((3, n) even when the
         # plants are shared: a broadcast (3, 1) operand costs more than the whole arrays).
@@ -253,8 +256,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._A = np.repeat(self._half_step_start, n, axis=1)
         self._XY = np.zeros((2, n))
 
-        # Per-row state: z = (v, r, psi, r_k, y_m_k, beta, 1) per column.
-        self._z = np.zeros((7, n))
+        # Per-row state: z = (psi_k - y_m_k, v, r, psi, r_k, y_m_k, beta, 1) per column.
+        self._z = np.zeros((ONE + 1, n))
         self._z[ONE] = 1.0
         self._obs_rows = slice(V, REF + 1) if self.observation_mode == "state" else slice(PSI, REF + 1)
         self._k = np.zeros(n, dtype=np.int64)
@@ -399,19 +402,17 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         if self._refill_in <= 0:  # loaded with this step's resets (one evaluation), or alone at the end
             self._prefetch = np.flatnonzero(self._chunk_index - self._chunk_base >= REFERENCE_CHUNK - 1)
 
-        npsi, nv, nr = z[PSI], z[V], z[R]
-        reward, terminated = step_outcome(
-            npsi - z[REF],
+        np.subtract(z[PSI], z[REF], out=z[ERR])
+        reward, terminated, any_terminated = batched_step_outcome(
+            z[ERR:PSI],
             a,
-            nv,
-            nr,
-            None,
-            self.n_steps - k1,
+            k1,
+            self.n_steps,
             self._error_scale,
             self._bias_weight,
+            self._envelope,
             self._max_heading_error,
         )
-        any_terminated = bool(terminated.any())
         # Time limit: no row can reach it for another _truncate_in steps (max k only grows by 1).
         self._truncate_in -= 1
         any_truncated = self._truncate_in <= 0
@@ -453,7 +454,9 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         loads += self._load_offset
         XY = self._XY
         loads = (loads[0], loads[1], loads[2])  # rows by index: unpacking iterates (2x dearer)
-        info = step_info(self._k * self.T, x[PSI], x[REF], x[CMD], beta, saturated, loads, x[V], x[R], XY[0], XY[1])
+        info = step_info(
+            self._k * self.T, x[PSI], x[REF], x[CMD], x[ERR], beta, saturated, loads, x[V], x[R], XY[0], XY[1]
+        )
         if not self.track_position:
             del info["X"], info["Y"]
         return self._with_masks(info, mask)
@@ -548,7 +551,7 @@ def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[tu
     Rows of ``P``/``W``: heading at the N position nodes ``kT + jT/N`` (j = 1..N, the last is
     the next sample), sway speed at the same nodes, then the next yaw rate; columns of ``P``
     act on the rows of z (the exact sampled-data map (4.6) and ``SampledDataModel.node_maps``
-    on ``(v, r, psi, beta, 1)``, zero on the reference rows), of ``W`` on the wave oscillator
+    on ``(v, r, psi, beta, 1)``, zero on the error and reference rows), of ``W`` on the wave oscillator
     ``(sin, cos)``.
     """
     sd = model.sampled_data()
@@ -557,7 +560,7 @@ def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[tu
     A = np.array([m[0] for m in maps])  # (N, 3, 3): state maps to the nodes
     AB = np.concatenate((A, np.array([m[1] for m in maps])[:, :, None], np.array([m[2] for m in maps])[:, :, None]), 2)
     E = np.array([m[3] for m in maps])  # (N, 3, 2)
-    P = np.zeros((2 * N + 1, 7))
+    P = np.zeros((2 * N + 1, ONE + 1))
     P[:, list(INPUTS)] = np.concatenate((AB[:, 2], AB[:, 0], AB[-1, 1][None]))  # psi nodes, v nodes, next r
     W = np.concatenate((E[:, 2], E[:, 0], E[-1, 1][None]))
     return P, W, info_load_coefficients(model.params)
