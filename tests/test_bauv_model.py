@@ -253,3 +253,66 @@ def test_factor_draws_are_rng_uniform_bit_for_bit(plant: str) -> None:
         draw(1.0, np.random.default_rng(0))
     with pytest.raises(ValueError, match="one uniform per factor"):
         factors_from_uniforms(names, 0.1, np.zeros(len(names) - 1))
+
+
+WAVE = WaveDisturbance(force_amplitude=2.0, moment_amplitude=0.3, frequency=1.3, force_phase=0.2, moment_phase=-0.5)
+
+
+def perturbed_factors(m: int, seed: int = 0, p: float = 0.5) -> np.ndarray:
+    return 1.0 + p * (2.0 * np.random.default_rng(seed).random((m, len(PLANT_FACTOR_NAMES))) - 1.0)
+
+
+def expm_maps(params: BAUVParameters, factors: np.ndarray, cycles: int, wave) -> list[list[tuple]]:
+    """Per plant, sampled_data_model's maps at the nodes j T / N, j = 1..N (the last is the sample)."""
+    out = []
+    for row in factors:
+        sd = sampled_data_model(
+            perturb_parameters(params, dict(zip(PLANT_FACTOR_NAMES, row, strict=True))), cycles, wave
+        )
+        out.append([*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)])
+    return out
+
+
+@pytest.mark.parametrize("cycles", [1, 3])
+@pytest.mark.parametrize("wave", [None, WAVE])
+def test_batched_node_maps_equal_the_matrix_exponential(cycles: int, wave) -> None:
+    params, factors = BAUVParameters(), perturbed_factors(12, seed=cycles)
+    maps = bauv_model.batched_node_maps(params, factors, cycles, wave)
+    assert maps.Ad.shape == (12, 5 * cycles, 3, 3) and maps.Ew.shape == (12, 5 * cycles, 3, 2)
+    assert maps.fallback_rows == ()
+    for i, reference in enumerate(expm_maps(params, factors, cycles, wave)):
+        for j, node in enumerate(reference):
+            for got, want in zip((maps.Ad[i, j], maps.Bd[i, j], maps.du[i, j], maps.Ew[i, j]), node, strict=True):
+                assert np.abs(got - want).max() <= 1e-12 * max(np.abs(want).max(), 1e-300), (i, j)
+
+
+def test_batched_node_maps_match_solve_ivp_at_the_nodes() -> None:
+    """Independent check: the states at the position nodes of a perturbed plant with a wave."""
+    params, factors = BAUVParameters(), perturbed_factors(1, seed=7)
+    true = perturb_parameters(params, dict(zip(PLANT_FACTOR_NAMES, factors[0], strict=True)))
+    maps = bauv_model.batched_node_maps(params, factors, 1, WAVE)
+    T, x0, beta, t0 = 1 / 8, np.array([0.02, -0.01, 0.3]), 0.25, 3 / 8
+    tau = np.arange(1, 6) * T / 5
+    sol = reference_solution(true, beta, x0, t0, T, t_eval=t0 + tau, wave=WAVE)
+    ww = 2 * np.pi * WAVE.frequency * t0
+    s0 = np.array([np.sin(ww), np.cos(ww)])
+    for j in range(5):
+        x = maps.Ad[0, j] @ x0 + maps.Bd[0, j] * beta + maps.du[0, j] + maps.Ew[0, j] @ s0
+        assert np.linalg.norm(x - sol.y[:, j]) <= 1e-8 * np.linalg.norm(sol.y[:, j]), j
+
+
+def test_batched_node_maps_fall_back_to_expm_near_resonance(monkeypatch: pytest.MonkeyPatch) -> None:
+    params, factors = BAUVParameters(), perturbed_factors(3, seed=3)
+    monkeypatch.setattr(bauv_model, "SYLVESTER_SEPARATION", np.inf)  # every plant counts as resonant
+    maps = bauv_model.batched_node_maps(params, factors, 1, WAVE)
+    assert maps.fallback_rows == (0, 1, 2)
+    for i, reference in enumerate(expm_maps(params, factors, 1, WAVE)):
+        for j, node in enumerate(reference):
+            for got, want in zip((maps.Ad[i, j], maps.Bd[i, j], maps.du[i, j], maps.Ew[i, j]), node, strict=True):
+                np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("factors", [np.ones(12), np.ones((2, 11)), np.full((2, 12), np.nan)])
+def test_batched_node_maps_reject_bad_factors(factors: np.ndarray) -> None:
+    with pytest.raises(ValueError, match=r"shape \(m, 12\)"):
+        bauv_model.batched_node_maps(BAUVParameters(), factors)

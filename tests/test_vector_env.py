@@ -81,6 +81,10 @@ def random_actions(n_steps: int, scale: float | np.ndarray, seed: int = 0) -> li
         ("BAUVYaw-v0", {"observation": "output", "duration": 2.0, "wave": {"force_amplitude": 0.5, "frequency": 3.0}}),
         ("BAUVYaw-v0", {"scenario": "ch4-A2", "duration": 2.0, "max_heading_error": 5 * DEG}),
         ("BAUVYaw-v0", {"track_position": False, "plant_uncertainty": 0.3, "duration": 2.5}),
+        (
+            "BAUVYaw-v0",
+            {"plant_uncertainty": 0.5, "wave": {"moment_amplitude": 0.2, "frequency": 1.3}, "duration": 2.5},
+        ),
         # random plants, speeds and depth commands per row and episode
         ("DivePlane-v0", {"plant_uncertainty": 0.3, "speed": (1.0, 2.5), "duration": 3.0, "max_depth_error": 0.5}),
         ("DivePlane-v0", {"scenario": "ch3-A3", "duration": 2.0}),
@@ -101,6 +105,10 @@ def test_trajectories_equal_single_envs_across_autoresets(mode: AutoresetMode, e
     assert counts["terminated"] + counts["truncated"] > 0, counts
     if "plant_uncertainty" in kwargs:
         assert counts["terminated"] > 0 and counts["truncated"] > 0, counts
+    if env_id == "BAUVYaw-v0":
+        # Each row's current true plant (built from its factors on access) is the single env's.
+        assert [m.params for m in venv.true_models] == [env.unwrapped.true_model.params for env in singles]
+        assert venv.plant_build_fallbacks == 0
 
 
 def test_per_row_commands_plants_and_seed_list() -> None:

@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from auv_envs.envs.validation import require, scalar_action
 from auv_envs.models.bauv import (
+    FIN_VECTORS,
     PLANT_FACTOR_NAMES,
     BAUVParameters,
     BAUVYawModel,
@@ -540,27 +541,31 @@ def batched_step_outcome(
     return reward, terminated, ended
 
 
-def fin_mean_coefficients(params: BAUVParameters) -> tuple[float, float, float, float]:
+def fin_mean_coefficients(params: BAUVParameters, factors: np.ndarray | None = None) -> tuple[Any, Any, Any, Any]:
     """``(F0, F1, M0, M1)``: cycle means ``F = F0 + beta F1`` [N], ``M = M0 + beta M1`` [N m] (2.5).
 
-    The phi_0 = 1 Fourier terms of the net fin force and moment.
+    The phi_0 = 1 Fourier terms of the net fin force and moment. With ``factors`` (shape
+    ``(m, 12)``, columns :data:`~auv_envs.models.bauv.PLANT_FACTOR_NAMES`): arrays for the ``m``
+    perturbed copies of ``params`` (the values of ``perturb_parameters``, bit for bit).
     """
     p, n = params, params.n_fins
-    return (
-        n * p.f_a[0],
-        n * p.f_b[0],
-        n * (p.fin_offset * p.f_a[0] + p.m_a[0]),
-        n * (p.fin_offset * p.f_b[0] + p.m_b[0]),
-    )
+    f_a, f_b, m_a, m_b = p.f_a[0], p.f_b[0], p.m_a[0], p.m_b[0]
+    if factors is not None:
+        column = dict(zip(PLANT_FACTOR_NAMES, np.asarray(factors, dtype=float).T, strict=True))
+        f_a, f_b, m_a, m_b = (column[k] * v for k, v in zip(FIN_VECTORS, (f_a, f_b, m_a, m_b), strict=True))
+    return (n * f_a, n * f_b, n * (p.fin_offset * f_a + m_a), n * (p.fin_offset * f_b + m_b))
 
 
-def info_load_coefficients(params: BAUVParameters) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+def info_load_coefficients(
+    params: BAUVParameters, factors: np.ndarray | None = None
+) -> tuple[tuple[Any, Any, Any], tuple[Any, Any, Any]]:
     """``(slope, offset)``: ``info``'s ``(bias_deg, force, moment) = slope * beta + offset``.
 
     The bias in degrees and the cycle-mean fin force [N] and moment [N m] (2.5), one affine
-    formula so that the vector env computes all three for all rows in one product.
+    formula so that the vector env computes all three for all rows in one product. ``factors``
+    as in :func:`fin_mean_coefficients` (entries then are arrays over the plants).
     """
-    F0, F1, M0, M1 = fin_mean_coefficients(params)
+    F0, F1, M0, M1 = fin_mean_coefficients(params, factors)
     return (1.0 / DEG, F1, M1), (0.0, F0, M0)
 
 

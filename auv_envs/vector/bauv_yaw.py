@@ -30,9 +30,15 @@ from auv_envs.envs.bauv_yaw import (
     episode_draws,
     info_load_coefficients,
     step_info,
-    true_plant_from_uniforms,
 )
-from auv_envs.models.bauv import PLANT_FACTOR_NAMES, BAUVYawModel, perturb_parameters
+from auv_envs.models.bauv import (
+    PLANT_FACTOR_NAMES,
+    BatchedNodeMaps,
+    BAUVYawModel,
+    batched_node_maps,
+    perturb_parameters,
+)
+from auv_envs.models.uncertainty import factor_array_from_uniforms
 from auv_envs.references import COMMAND_KINDS, RandomCommand, make_command
 from auv_envs.trig import cos_sin_from_half_angle
 from auv_envs.vector.common import (
@@ -85,7 +91,9 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     to floating-point round-off of the batched matrix products). Commands are stored per row as
     parameters; the reference ``r(kT)`` is evaluated by the command class's own ``values``
     formula :data:`REFERENCE_CHUNK` samples at a time, so a reset costs ``O(REFERENCE_CHUNK)``
-    per row, not ``O(n_steps)``.
+    per row, not ``O(n_steps)``. The true plants drawn in one step are discretized together by
+    :func:`~auv_envs.models.bauv.batched_node_maps` (the single env's maps to ~1e-14 relative,
+    without a 23x23 ``expm`` per plant: resetting 1024 rows takes ~40 ms instead of ~0.5 s).
 
     Autoreset (Gymnasium 1.x, https://farama.org/Vector-Autoreset-Mode):
 
@@ -108,12 +116,18 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     (also rows that are being autoreset, whose actions are otherwise ignored). ``info`` is a
     dict of arrays with the single env's keys, each with an all-``True`` mask ``_key``
     (Gymnasium's vector-info convention); at a partial reset only the reset rows are marked.
+    Every returned array is new (no aliasing of the env's buffers or of earlier steps). The
+    observation is a ``(num_envs, n_obs)`` float32 array in column-major (Fortran) order, the
+    cheap cast of the state rows; ``np.ascontiguousarray(obs)`` if C order is needed.
 
     Attributes: ``single_env`` (a :class:`BAUVYawEnv` with the shared settings: build policies
     from it; its ``nominal_model``, ``T``, ``max_bias``, ``observation_fields`` are this env's),
     ``nominal_model``, ``T``, ``n_steps``, ``max_bias``, ``control_limit``, ``observation_mode``,
     ``observation_fields``, ``signal_names``, ``commands`` (the per-row command settings),
-    ``episode_commands`` and ``true_models`` (per row, the current episode's).
+    ``episode_commands`` and ``true_models`` (per row, the current episode's; with plant
+    uncertainty built from the row's factors on first access), ``plant_build_fallbacks``
+    (plants whose batched maps fell back to the matrix exponential, near a resonance; 0 for
+    the BAUV's slow real modes).
     """
 
     def __init__(
@@ -206,11 +220,18 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 if factors:
                     params = perturb_parameters(params, factors)
                 models.append(BAUVYawModel(params, self.nominal_model.cycles_per_decision, self.wave))
-            self.true_models = models
+            self._true_models: list[BAUVYawModel | None] = models
         else:
-            self.true_models = [base.true_model] * n
+            self._true_models = [base.true_model] * n
         self._per_row_plants = per_row_plants or self.plant_uncertainty > 0.0
-        P, W, loads = _plant_arrays(base.true_model)
+        # With plant uncertainty a row's true plant is kept as its factors; its BAUVYawModel is
+        # built only if someone reads true_models (the step uses the batched maps).
+        self._row_factors = np.ones((n, len(PLANT_FACTOR_NAMES)))
+        #: Plants whose maps came from the matrix exponential (BatchedNodeMaps.fallback_rows).
+        self.plant_build_fallbacks = 0
+        P, W = _plant_arrays(_model_maps(base.true_model))
+        P, W = P[0], W[0]
+        loads = info_load_coefficients(base.true_model.params)
         N = (P.shape[0] - 1) // 2
         # Rows of the step's product Y = P z: the sway speeds at the N nodes, the next yaw rate and
         # heading (so Y[N-1:N+2] is the next (v, r, psi)), then half the node headings (for
@@ -232,7 +253,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._load_offset = np.repeat(np.array(loads[1])[:, None], n, axis=1)
         self._U = base.true_model.params.U
         if per_row_plants:
-            for i, model in enumerate(self.true_models):
+            for i, model in enumerate(self._true_models):
                 self._set_plant(i, model)
         self._P2 = self._P[:, :, 0]  # the shared matrix (used when not per row)
         self._Y = np.empty((self._P.shape[0], n))  # the step's product P z (reused: it stays in cache)
@@ -281,13 +302,42 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             for i, spec in enumerate(self.commands)
         ]
 
+    @property
+    def true_models(self) -> list[BAUVYawModel]:
+        """The current episode's true plant of every row (built on first access after a reset)."""
+        models = self._true_models
+        for i in [i for i, model in enumerate(models) if model is None]:
+            factors = dict(zip(PLANT_FACTOR_NAMES, self._row_factors[i].tolist(), strict=True))
+            params = perturb_parameters(self.nominal_model.params, factors)
+            models[i] = BAUVYawModel(params, self.nominal_model.cycles_per_decision, self.wave)
+        return models  # type: ignore[return-value]
+
     def _set_plant(self, i: int, model: BAUVYawModel) -> None:
+        """Row ``i`` steps the given plant (per-row ``plant_factors``), from its own maps."""
         if model.params.U != self._U:
             raise ValueError(f"all rows must share the forward speed U = {self._U} m/s, got {model.params.U}")
-        P, W, (slope, offset) = _plant_arrays(model)
-        self._P[:, :, i] = P[self._plant_rows] * self._row_scale
-        self._W[:, :, i] = W[self._plant_rows] * self._row_scale
+        P, W = _plant_arrays(_model_maps(model))
+        self._P[:, :, i] = P[0, self._plant_rows] * self._row_scale
+        self._W[:, :, i] = W[0, self._plant_rows] * self._row_scale
+        slope, offset = info_load_coefficients(model.params)
         self._load_slope[:, i], self._load_offset[:, i] = slope, offset
+
+    def _draw_plants(self, rows: np.ndarray, u: np.ndarray) -> None:
+        """New true plants for ``rows`` from their factor uniforms ``u`` (the single env's
+        :func:`~auv_envs.envs.bauv_yaw.true_plant_from_uniforms`), all maps in one batched build."""
+        factors = factor_array_from_uniforms(self.plant_uncertainty, u)
+        nominal = self.nominal_model
+        maps = batched_node_maps(nominal.params, factors, nominal.cycles_per_decision, self.wave)
+        self.plant_build_fallbacks += len(maps.fallback_rows)
+        P, W = _plant_arrays(maps)
+        self._P[:, :, rows] = (P[:, self._plant_rows] * self._row_scale).transpose(1, 2, 0)
+        self._W[:, :, rows] = (W[:, self._plant_rows] * self._row_scale).transpose(1, 2, 0)
+        slope, offset = info_load_coefficients(nominal.params, factors)
+        self._load_slope[:, rows] = np.broadcast_arrays(*slope)
+        self._load_offset[:, rows] = np.broadcast_arrays(*offset)
+        self._row_factors[rows] = factors
+        for i in rows.tolist():
+            self._true_models[i] = None
 
     def _begin_episodes(self, rows: np.ndarray) -> None:
         """Draw and start a new episode in each of ``rows`` (the single env's reset, per row).
@@ -304,13 +354,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 continue
             u = self._streams.draw(group, count)  # plant factors, then the command (draw_episode)
             if self.plant_uncertainty > 0.0:
-                n_factors = len(PLANT_FACTOR_NAMES)
-                for j, i in enumerate(group.tolist()):
-                    model = true_plant_from_uniforms(
-                        u[j, :n_factors], self.nominal_model, self.plant_uncertainty, self.wave
-                    )
-                    self.true_models[i] = model
-                    self._set_plant(i, model)
+                self._draw_plants(group, u[:, : len(PLANT_FACTOR_NAMES)])
             spec = self._specs[sid]
             if isinstance(spec, RandomCommand):
                 self._table.assign_random(spec, group, u[:, -RandomCommand.N_UNIFORMS :])
@@ -545,25 +589,28 @@ class CommandTable:
         return out
 
 
-def _plant_arrays(model: BAUVYawModel) -> tuple[np.ndarray, np.ndarray, tuple[tuple[float, ...], tuple[float, ...]]]:
-    """``(P (R, 7), W (R, 2), info loads (slope, offset))`` of one true plant for the batched step.
+def _model_maps(model: BAUVYawModel) -> BatchedNodeMaps:
+    """One plant's sampled-data maps (its own matrix exponential) in the batched layout (m = 1)."""
+    sd = model.sampled_data()
+    maps = [*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)]
+    return BatchedNodeMaps(*(np.array([m[j] for m in maps])[None] for j in range(4)))
+
+
+def _plant_arrays(maps: BatchedNodeMaps) -> tuple[np.ndarray, np.ndarray]:
+    """``(P (m, R, 8), W (m, R, 2))`` of ``m`` true plants for the batched step.
 
     Rows of ``P``/``W``: heading at the N position nodes ``kT + jT/N`` (j = 1..N, the last is
     the next sample), sway speed at the same nodes, then the next yaw rate; columns of ``P``
-    act on the rows of z (the exact sampled-data map (4.6) and ``SampledDataModel.node_maps``
-    on ``(v, r, psi, beta, 1)``, zero on the error and reference rows), of ``W`` on the wave oscillator
-    ``(sin, cos)``.
+    act on the rows of z (the exact sampled-data maps (4.6) at the nodes on
+    ``(v, r, psi, beta, 1)``, zero on the error and reference rows), of ``W`` on the wave
+    oscillator ``(sin, cos)``.
     """
-    sd = model.sampled_data()
-    maps = [*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)]
-    N = len(maps)
-    A = np.array([m[0] for m in maps])  # (N, 3, 3): state maps to the nodes
-    AB = np.concatenate((A, np.array([m[1] for m in maps])[:, :, None], np.array([m[2] for m in maps])[:, :, None]), 2)
-    E = np.array([m[3] for m in maps])  # (N, 3, 2)
-    P = np.zeros((2 * N + 1, ONE + 1))
-    P[:, list(INPUTS)] = np.concatenate((AB[:, 2], AB[:, 0], AB[-1, 1][None]))  # psi nodes, v nodes, next r
-    W = np.concatenate((E[:, 2], E[:, 0], E[-1, 1][None]))
-    return P, W, info_load_coefficients(model.params)
+    AB = np.concatenate((maps.Ad, maps.Bd[..., None], maps.du[..., None]), axis=3)  # (m, N, 3, 5)
+    m, N = AB.shape[:2]
+    P = np.zeros((m, 2 * N + 1, ONE + 1))
+    P[:, :, list(INPUTS)] = np.concatenate((AB[:, :, 2], AB[:, :, 0], AB[:, -1:, 1]), axis=1)  # psi, v nodes; next r
+    W = np.concatenate((maps.Ew[:, :, 2], maps.Ew[:, :, 0], maps.Ew[:, -1:, 1]), axis=1)
+    return P, W
 
 
 @functools.cache
