@@ -8,10 +8,14 @@ Printed tables (every ratio is between figures measured in this run):
 1. Steps per second of ``Pendulum-v1`` (single env via ``gym.make``, the reference) and, for
    ``BAUVYaw-v0`` and ``DivePlane-v0``: the single env via ``gym.make``; ``SyncVectorEnv`` of
    N; the native vector env of N (N = 1, 64, 1024), as env steps per second and as a multiple
-   of Pendulum-v1's. Two action sources: uniform random actions (the usual benchmark; the
-   BAUV is open-loop unstable, so its random-action episodes end after ~24 steps and the
-   per-episode reset work is a large part of the cost) and a fixed linear feedback computed
-   with NumPy ("feedback": episodes run to the time limit, as a trained agent's do).
+   of Pendulum-v1's; at N = 1024 also without info (``return_info=False``), for the BAUV without
+   the X-Y position (``track_position=False``), and with ``plant_uncertainty=0.5`` (a new true
+   plant every episode: the reset cost of Monte Carlo runs and domain-randomized training).
+   Two action sources: uniform random actions (the usual benchmark; the BAUV is open-loop
+   unstable, so its random-action episodes end after ~24 steps and the per-episode reset work
+   is a large part of the cost) and a fixed linear feedback computed with NumPy ("feedback":
+   episodes run to the time limit, as a trained agent's do; with perturbed plants some end
+   earlier, the law being tuned to the nominal one).
 2. Per-decision cost of every registered baseline (``baselines.names()``), built for its own
    thesis scenario: one ``predict`` on a single observation, and per env within one batched
    ``predict`` over 1024 rows (closed loop; only ``predict`` is timed).
@@ -193,6 +197,7 @@ def bench_envs(seconds: float, sizes: tuple[int, ...]) -> dict[tuple, float]:
             options = [({"return_info": False}, "no info")]
             if env_id == "BAUVYaw-v0":  # without the position integral; return_info=False skips it too
                 options = [({"track_position": False}, "no X/Y"), ({"return_info": False}, "no info (no X/Y)")]
+            options.append(({"plant_uncertainty": 0.5}, "plant unc. 0.5"))  # a new true plant per episode
             for kwargs, label in options:
                 r = vector_rate(env_id, n, "vector_entry_point", actions, seconds, pendulum, **kwargs)
                 measure((env_id, label, n, actions), env_id, f"native N={n} {label}", actions, r)

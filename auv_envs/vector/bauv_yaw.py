@@ -51,6 +51,10 @@ __all__ = ["BAUVYawVectorEnv", "CommandTable", "parse_autoreset_mode"]
 
 #: Reference samples r(kT) computed per row at a time (at a reset, then every REFERENCE_CHUNK steps).
 REFERENCE_CHUNK = 32
+#: When a row's chunk runs out, the rows that have used at least this many samples of theirs get
+#: their next chunk in the same evaluation: rows whose episodes ended at different times would
+#: otherwise each need an evaluation (~40 NumPy calls) of their own, nearly every step.
+REFILL_WITH = REFERENCE_CHUNK // 2
 # Rows of the state matrix z (one column per env): the observation is a slice of it.
 # (ERR = psi - y_m sits next to v, r: the envelope test is one comparison on z[ERR : PSI].)
 ERR, V, R, PSI, CMD, REF, BETA, ONE = range(8)
@@ -375,7 +379,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
 
     def _load_chunks(self, rows: np.ndarray, prefetch: np.ndarray | None) -> None:
         """Reference chunks: from k = 0 for the new episodes of ``rows``, from the next step's k
-        for ``prefetch`` (rows that read their chunk's last sample in this step), in one call."""
+        for ``prefetch`` (a row read its chunk's last sample in this step; these are the rows past
+        :data:`REFILL_WITH` samples of theirs), in one call."""
         if prefetch is not None and len(prefetch) and len(rows):
             new_episode = np.zeros(self.num_envs, dtype=bool)
             new_episode[rows] = True
@@ -444,7 +449,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._chunk.take(self._chunk_index, out=z[CMD])
         self._refill_in -= 1
         if self._refill_in <= 0:  # loaded with this step's resets (one evaluation), or alone at the end
-            self._prefetch = np.flatnonzero(self._chunk_index - self._chunk_base >= REFERENCE_CHUNK - 1)
+            self._prefetch = np.flatnonzero(self._chunk_index - self._chunk_base >= REFILL_WITH - 1)
 
         np.subtract(z[PSI], z[REF], out=z[ERR])
         reward, terminated, any_terminated = batched_step_outcome(
