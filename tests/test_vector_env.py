@@ -164,6 +164,33 @@ def test_long_episodes_cross_reference_chunks(mode: AutoresetMode) -> None:
     assert counts["truncated"] >= N and counts["terminated"] == 0, counts
 
 
+def test_rows_restarted_at_different_times_refill_their_chunks_correctly() -> None:
+    # Rows restarted mid-episode read their chunks out of step with the others: each refill then
+    # also takes the rows past REFILL_WITH samples, and every row must still read its own r(kT).
+    kwargs = {"duration": 10.0, "max_heading_error": 3.0}
+    venv = BAUVYawVectorEnv(N, **kwargs)  # random commands: every kind
+    singles = [gym.make("BAUVYaw-v0", **kwargs) for _ in range(N)]
+    obs, _ = venv.reset(seed=11)
+    for i, env in enumerate(singles):
+        env.reset(seed=11 + i)
+    gain = np.sign(venv.nominal_model.sampled_data().gain) / venv.max_bias
+    noise = random_actions(75, 0.05, seed=4)
+    for t in range(75):
+        if t in (5, 13, 22, 40):
+            i = t % N
+            mask = np.zeros(N, dtype=bool)
+            mask[i] = True
+            obs, _ = venv.reset(options={"reset_mask": mask})
+            np.testing.assert_array_equal(obs[i], singles[i].reset()[0])
+        act = noise[t] + np.clip(gain * (3.0 * (obs[:, 3] - obs[:, 2]) - 6.0 * obs[:, 1]), -0.9, 0.9)[:, None]
+        obs, rew, term, trunc, _ = venv.step(act.astype(np.float32))
+        for i, env in enumerate(singles):
+            o, r, te, tr, _ = env.step(act[i].astype(np.float32))
+            np.testing.assert_allclose(obs[i], o, rtol=RTOL, atol=ATOL, err_msg=f"step {t} row {i}")
+            np.testing.assert_allclose(rew[i], r, rtol=RTOL, atol=ATOL, err_msg=f"step {t} row {i}")
+            assert (bool(term[i]), bool(trunc[i])) == (te, tr) == (False, False)
+
+
 def test_uniform_streams_refill_keep_each_generators_order() -> None:
     # Many short random episodes: each row's buffered draws run out and are refilled.
     venv = BAUVYawVectorEnv(N, plant_uncertainty=0.3, duration=0.25, autoreset_mode="SameStep")
