@@ -78,7 +78,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     |                   |              | or ``Disabled``; also in ``metadata["autoreset_mode"]``       |
     | max_episode_steps | None         | extra time limit in steps (as ``gym.make``'s ``TimeLimit``)  |
     | track_position    | True         | integrate the position X, Y (2.7) (``info``); False skips it |
-    |                   |              | (no ``X``/``Y`` in ``info``), about a third faster; also     |
+    |                   |              | (no ``X``/``Y`` in ``info``), about 40 % less time; also     |
     |                   |              | skipped with ``return_info=False`` (nothing would show it)   |
     | return_info       | True         | False: ``info`` is ``{}`` (with ``SameStep``: only           |
     |                   |              | ``final_obs``/``final_info = {}``), for loops that ignore it  |
