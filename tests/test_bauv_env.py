@@ -13,7 +13,7 @@ import pytest
 import scipy.integrate
 
 import auv_envs  # noqa: F401  (registers the environments)
-from auv_envs.envs.bauv_yaw import BAUVYawEnv
+from auv_envs.envs.bauv_yaw import BAUVYawEnv, batched_step_outcome, envelope_bounds, step_outcome
 from auv_envs.references import COMMAND_KINDS, RandomCommand, SetPoint, Sinusoid, Turn
 from auv_envs.scenarios import scenario_names
 
@@ -356,3 +356,25 @@ def test_step_after_truncation_raises() -> None:
 def test_reset_options_rejected() -> None:
     with pytest.raises(ValueError, match="options"):
         BAUVYawEnv().reset(seed=0, options={"x0": [0, 0, 0]})
+
+
+def test_batched_step_outcome_is_the_float_rule_bit_for_bit() -> None:
+    """The array rule of the vector env against the single env's float rule, element by element,
+    with rows inside, on and beyond every bound of the envelope, and non-finite rows."""
+    rng = np.random.default_rng(5)
+    scale, weight, max_error, n_steps = 0.2, 0.1, 1.5, 40
+    bounds = np.array(envelope_bounds(max_error))
+    rows = rng.uniform(-1.2, 1.2, (3, 400)) * bounds[:, None]
+    rows[:, :6] = bounds[:, None] * np.array([1.0, -1.0, 1.0 + 1e-15, 0.0, 2.0, -3.0])  # on / past the bounds
+    rows[0, 6], rows[1, 7], rows[2, 8], rows[0, 9] = np.nan, np.inf, -np.inf, np.nan
+    action = rng.uniform(-1.0, 1.0, 400)
+    steps_done = rng.integers(1, n_steps + 1, 400)
+    reward, terminated, ended = batched_step_outcome(
+        rows, action, steps_done, n_steps, scale, weight, np.repeat(bounds[:, None], 400, axis=1), max_error
+    )
+    assert ended and terminated[6:10].all() and not terminated[:2].any() and terminated[2]
+    for i in range(400):
+        e, v, r = rows[:, i]
+        finite = bool(np.isfinite(rows[:, i]).all())
+        want = step_outcome(e, float(action[i]), v, r, finite, int(n_steps - steps_done[i]), scale, weight, max_error)
+        assert (reward[i] == want[0] or (math.isnan(reward[i]) and math.isnan(want[0]))) and terminated[i] == want[1], i

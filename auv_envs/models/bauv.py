@@ -429,9 +429,10 @@ def batched_node_maps(
     The same exact discretization, by the structure of the augmented generator instead of one
     23x23 ``expm`` per plant: its exosystem is a constant plus rotation blocks ``R_b`` (fin
     harmonics ``k w``, wave ``w_w``), so the response to block ``b`` is
-    ``Y_b e^{R_b tau} - e^{A tau} Y_b`` with ``A Y_b - Y_b R_b = -F_b`` (a Sylvester equation:
-    one 6x6 solve, batched), and the constant input's is ``int_0^tau e^{A s} ds g_0`` (from a
-    5x5 ``expm``, batched, raised to the node powers). Agrees with :func:`sampled_data_model`
+    ``Y_b e^{R_b tau} - e^{A tau} Y_b`` with ``A Y_b - Y_b R_b = -F_b`` (a Sylvester equation,
+    which the structure of ``A`` reduces to a 2x2 complex solve, for all plants and blocks at
+    once), and the constant input's is ``int_0^tau e^{A s} ds g_0`` (from a batched 5x5 Taylor
+    ``expm`` over one node step, raised to the node powers). Agrees with :func:`sampled_data_model`
     to ~1e-14 relative (``tests/test_bauv_model.py``). Where an eigenvalue of ``A`` is within
     :data:`SYLVESTER_SEPARATION` of ``+-i w_b`` (a resonance the BAUV's slow, real modes never
     reach) the Sylvester solve would lose accuracy: that plant is computed by
@@ -529,8 +530,8 @@ def batched_node_maps(
     half_trace = 0.5 * (A[:, 0, 0] + A[:, 1, 1])
     root = np.sqrt((half_trace**2 - (A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0])).astype(complex))
     eig = np.stack((half_trace + root, half_trace - root, np.zeros(m)), axis=1)  # (m, 3)
-    scale = np.abs(eig).max(axis=1)[:, None] + np.asarray(omegas)[None]
-    gap = np.min(np.abs(np.abs(eig.imag)[:, :, None] - np.asarray(omegas)) + np.abs(eig.real)[:, :, None], axis=1)
+    scale = np.abs(eig).max(axis=1)[:, None] + omegas[None]
+    gap = np.min(np.abs(np.abs(eig.imag)[:, :, None] - omegas) + np.abs(eig.real)[:, :, None], axis=1)
     fallback = np.flatnonzero((gap < SYLVESTER_SEPARATION * scale).any(axis=1) | ~np.isfinite(Y).all(axis=(1, 2, 3)))
     for i in fallback.tolist():
         sd = sampled_data_model(
