@@ -316,3 +316,12 @@ def test_batched_node_maps_fall_back_to_expm_near_resonance(monkeypatch: pytest.
 def test_batched_node_maps_reject_bad_factors(factors: np.ndarray) -> None:
     with pytest.raises(ValueError, match=r"shape \(m, 12\)"):
         bauv_model.batched_node_maps(BAUVParameters(), factors)
+
+
+def test_perturbed_parameter_arrays_are_perturb_parameters_bit_for_bit() -> None:
+    params, factors = BAUVParameters(), perturbed_factors(5, seed=11)
+    arrays = bauv_model.perturbed_parameter_arrays(params, factors)
+    for i, row in enumerate(factors):
+        perturbed = perturb_parameters(params, dict(zip(PLANT_FACTOR_NAMES, row, strict=True)))
+        for name in PLANT_FACTOR_NAMES:
+            np.testing.assert_array_equal(arrays[name][i], np.asarray(getattr(perturbed, name)), err_msg=name)

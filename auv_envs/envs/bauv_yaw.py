@@ -19,6 +19,7 @@ from auv_envs.models.bauv import (
     IntersampleResponse,
     WaveDisturbance,
     perturb_parameters,
+    perturbed_parameter_arrays,
     plant_factors_from_uniforms,
 )
 from auv_envs.references import RandomCommand, make_command, reference_output
@@ -551,8 +552,8 @@ def fin_mean_coefficients(params: BAUVParameters, factors: np.ndarray | None = N
     p, n = params, params.n_fins
     f_a, f_b, m_a, m_b = p.f_a[0], p.f_b[0], p.m_a[0], p.m_b[0]
     if factors is not None:
-        column = dict(zip(PLANT_FACTOR_NAMES, np.asarray(factors, dtype=float).T, strict=True))
-        f_a, f_b, m_a, m_b = (column[k] * v for k, v in zip(FIN_VECTORS, (f_a, f_b, m_a, m_b), strict=True))
+        perturbed = perturbed_parameter_arrays(params, factors)
+        f_a, f_b, m_a, m_b = (perturbed[k][:, 0] for k in FIN_VECTORS)
     return (n * f_a, n * f_b, n * (p.fin_offset * f_a + m_a), n * (p.fin_offset * f_b + m_b))
 
 

@@ -46,6 +46,7 @@ __all__ = [
     "sampled_data_model",
     "BatchedNodeMaps",
     "batched_node_maps",
+    "perturbed_parameter_arrays",
     "intersample_response",
     "perturb_parameters",
     "draw_plant_factors",
@@ -416,6 +417,24 @@ class BatchedNodeMaps:
 SYLVESTER_SEPARATION = 1e-6
 
 
+def perturbed_parameter_arrays(params: BAUVParameters, factors: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`perturb_parameters` for ``m`` factor rows at once: ``{name: factor * nominal}`` for
+    every name of :data:`PLANT_FACTOR_NAMES`, shape ``(m,)`` (coefficients) or ``(m, 2N+1)``
+    (fin vectors); the same values bit for bit. ``factors`` has shape ``(m, 12)``, columns in
+    :data:`PLANT_FACTOR_NAMES` order."""
+    factors = np.asarray(factors, dtype=float)
+    if factors.ndim != 2 or factors.shape[1] != len(PLANT_FACTOR_NAMES) or not np.isfinite(factors).all():
+        raise ValueError(
+            f"factors must be a finite array of shape (m, {len(PLANT_FACTOR_NAMES)}) "
+            f"(columns {list(PLANT_FACTOR_NAMES)}), got shape {factors.shape}"
+        )
+    out = {}
+    for name, column in zip(PLANT_FACTOR_NAMES, factors.T, strict=True):
+        nominal = getattr(params, name)
+        out[name] = column[:, None] * np.asarray(nominal) if name in FIN_VECTORS else column * nominal
+    return out
+
+
 def batched_node_maps(
     params: BAUVParameters,
     factors: np.ndarray,
@@ -438,19 +457,13 @@ def batched_node_maps(
     reach) the Sylvester solve would lose accuracy: that plant is computed by
     :func:`sampled_data_model` and listed in ``fallback_rows``.
     """
-    factors = np.asarray(factors, dtype=float)
-    if factors.ndim != 2 or factors.shape[1] != len(PLANT_FACTOR_NAMES) or not np.isfinite(factors).all():
-        raise ValueError(
-            f"factors must be a finite array of shape (m, {len(PLANT_FACTOR_NAMES)}) "
-            f"(columns {list(PLANT_FACTOR_NAMES)}), got shape {factors.shape}"
-        )
+    perturbed = perturbed_parameter_arrays(params, factors)
     if int(cycles_per_decision) != cycles_per_decision or cycles_per_decision < 1:
         raise ValueError(f"cycles_per_decision must be a positive integer, got {cycles_per_decision!r}")
+    factors = np.asarray(factors, dtype=float)
     m, p = len(factors), params
-    column = dict(zip(PLANT_FACTOR_NAMES, factors.T, strict=True))
-    # perturb_parameters' values (factor * nominal), as arrays over the plants.
-    Y_rdot, Y_vdot, Y_r, Y_v, N_rdot, N_vdot, N_r, N_v = (column[k] * getattr(p, k) for k in HYDRODYNAMIC_COEFFICIENTS)
-    f_a, f_b, m_a, m_b = (column[k][:, None] * np.asarray(getattr(p, k)) for k in FIN_VECTORS)
+    Y_rdot, Y_vdot, Y_r, Y_v, N_rdot, N_vdot, N_r, N_v = (perturbed[k] for k in HYDRODYNAMIC_COEFFICIENTS)
+    f_a, f_b, m_a, m_b = (perturbed[k] for k in FIN_VECTORS)
     # continuous_matrices and fin_input_matrices (2.8)-(2.10), per plant.
     mass = np.empty((m, 2, 2))
     mass[:, 0, 0], mass[:, 0, 1] = p.m - Y_vdot, p.m * p.X_G - Y_rdot
