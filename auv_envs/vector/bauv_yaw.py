@@ -134,6 +134,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     the BAUV's slow real modes).
     """
 
+    ENV_ID = "BAUVYaw-v0"
+
     def __init__(
         self,
         num_envs: int = 1,
@@ -397,16 +399,6 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._refill_in = REFERENCE_CHUNK - 1 - int((self._chunk_index - self._chunk_base).max())
 
     # ------------------------------------------------------------------ gymnasium API
-    def reset(
-        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
-        n = self.num_envs
-        rows, mask = self._rows_to_reset(seed, options, "BAUVYaw-v0")
-        self._begin_episodes(rows)
-        info = self._info(np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
-        return self._observation(check_finite=True), info
-
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
         resetting = self._rows_to_restart()
@@ -486,11 +478,12 @@ class BAUVYawVectorEnv(NativeVectorEnv):
 
     # ------------------------------------------------------------------ helpers
 
-    def _observation(self, check_finite: bool = False) -> np.ndarray:
+    def _observation(self, check_finite: bool = True) -> np.ndarray:
         # The cast of z's rows, transposed: (num_envs, n_obs) in column-major order (a C-order
         # copy would cost four times as much: a strided transpose).
         obs = self._z[self._obs_rows].T.astype(np.float32)
-        # Non-finite rows only after a non-finite termination (as the single env).
+        # Non-finite rows only after a non-finite termination (as the single env); the step
+        # skips the test when no row terminated.
         if check_finite and not np.isfinite(obs).all():
             obs = np.nan_to_num(obs, nan=0.0, posinf=np.finfo(np.float32).max, neginf=np.finfo(np.float32).min)
         return obs

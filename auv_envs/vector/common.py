@@ -60,11 +60,14 @@ def parse_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
 class NativeVectorEnv(gym.vector.VectorEnv):
     """Shared settings, action checks and autoreset rule of the native vector environments.
 
-    A subclass steps all rows with one set of NumPy operations and provides ``_streams``
-    (:class:`UniformStreams`), ``_k`` (step counter per row), ``_done`` (see
+    A subclass steps all rows with one set of NumPy operations and provides ``ENV_ID``,
+    ``_streams`` (:class:`UniformStreams`), ``_k`` (step counter per row), ``_done`` (see
     :meth:`_rows_to_restart`) and three hooks: ``_begin_episodes(rows)`` (draw and start new
     episodes), ``_observation()`` and ``_info(control, saturated, mask)`` of the current state.
     """
+
+    #: The registered id of the single env (named in error messages).
+    ENV_ID = ""
 
     def _configure(
         self,
@@ -98,16 +101,23 @@ class NativeVectorEnv(gym.vector.VectorEnv):
         self._all_masks: dict[tuple[str, ...], dict[str, np.ndarray]] = {}  # info keys -> {"_key": all rows}
         return n
 
-    def _rows_to_reset(
-        self, seed: int | Sequence[int | None] | None, options: dict[str, Any] | None, env_id: str
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """``(rows, mask)`` of a ``reset(seed=..., options=...)``; the seeded rows' streams are reseeded."""
-        seeds, mask = reset_request(self.num_envs, seed, options, env_id)
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``).
+
+        Seeds as :func:`reset_request`; the seeded rows' streams are reseeded, then the reset
+        rows start new episodes. The info's masks mark the reset rows.
+        """
+        n = self.num_envs
+        seeds, mask = reset_request(n, seed, options, self.ENV_ID)
         rows = np.flatnonzero(mask)
         for i in rows.tolist():
             if seeds[i] is not None:
                 self._streams.seed(i, seeds[i])
-        return rows, mask
+        self._begin_episodes(rows)
+        info = self._info(np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
+        return self._observation(), info
 
     def _with_masks(self, info: dict[str, Any], mask: np.ndarray | None) -> dict[str, Any]:
         """``info`` with Gymnasium's vector-info mask ``_key`` for every key (all rows if None)."""

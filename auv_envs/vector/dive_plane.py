@@ -13,7 +13,6 @@ single envs).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -48,6 +47,8 @@ class DivePlaneVectorEnv(NativeVectorEnv):
     ``n_steps``, ``max_fin_angle``, ``control_limit``, ``observation_fields``,
     ``signal_names``.
     """
+
+    ENV_ID = "DivePlane-v0"
 
     def __init__(
         self,
@@ -136,16 +137,6 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         return self._sequence.take(self._k)
 
     # ------------------------------------------------------------------ gymnasium API
-    def reset(
-        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all rows, or the rows of ``options["reset_mask"]`` (bool array of ``num_envs``)."""
-        n = self.num_envs
-        rows, mask = self._rows_to_reset(seed, options, "DivePlane-v0")
-        self._begin_episodes(rows)
-        info = self._info(np.zeros(n), np.zeros(n, dtype=bool), mask.copy())
-        return self._observation(), info
-
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
         resetting = self._rows_to_restart()
