@@ -273,6 +273,14 @@ def expm_maps(params: BAUVParameters, factors: np.ndarray, cycles: int, wave) ->
     return out
 
 
+def map_pairs(maps, params: BAUVParameters, factors: np.ndarray, cycles: int, wave):
+    """``(batched, expm, (plant, node))`` for every map of every plant and node."""
+    for i, reference in enumerate(expm_maps(params, factors, cycles, wave)):
+        for j, node in enumerate(reference):
+            for got, want in zip((maps.Ad[i, j], maps.Bd[i, j], maps.du[i, j], maps.Ew[i, j]), node, strict=True):
+                yield got, want, (i, j)
+
+
 @pytest.mark.parametrize("cycles", [1, 3])
 @pytest.mark.parametrize("wave", [None, WAVE])
 def test_batched_node_maps_equal_the_matrix_exponential(cycles: int, wave) -> None:
@@ -280,10 +288,8 @@ def test_batched_node_maps_equal_the_matrix_exponential(cycles: int, wave) -> No
     maps = bauv_model.batched_node_maps(params, factors, cycles, wave)
     assert maps.Ad.shape == (12, 5 * cycles, 3, 3) and maps.Ew.shape == (12, 5 * cycles, 3, 2)
     assert maps.fallback_rows == ()
-    for i, reference in enumerate(expm_maps(params, factors, cycles, wave)):
-        for j, node in enumerate(reference):
-            for got, want in zip((maps.Ad[i, j], maps.Bd[i, j], maps.du[i, j], maps.Ew[i, j]), node, strict=True):
-                assert np.abs(got - want).max() <= 1e-12 * max(np.abs(want).max(), 1e-300), (i, j)
+    for got, want, where in map_pairs(maps, params, factors, cycles, wave):
+        assert np.abs(got - want).max() <= 1e-12 * max(np.abs(want).max(), 1e-300), where
 
 
 def test_batched_node_maps_match_solve_ivp_at_the_nodes() -> None:
@@ -306,10 +312,8 @@ def test_batched_node_maps_fall_back_to_expm_near_resonance(monkeypatch: pytest.
     monkeypatch.setattr(bauv_model, "SYLVESTER_SEPARATION", np.inf)  # every plant counts as resonant
     maps = bauv_model.batched_node_maps(params, factors, 1, WAVE)
     assert maps.fallback_rows == (0, 1, 2)
-    for i, reference in enumerate(expm_maps(params, factors, 1, WAVE)):
-        for j, node in enumerate(reference):
-            for got, want in zip((maps.Ad[i, j], maps.Bd[i, j], maps.du[i, j], maps.Ew[i, j]), node, strict=True):
-                np.testing.assert_array_equal(got, want)
+    for got, want, where in map_pairs(maps, params, factors, 1, WAVE):
+        np.testing.assert_array_equal(got, want, err_msg=str(where))
 
 
 @pytest.mark.parametrize("factors", [np.ones(12), np.ones((2, 11)), np.full((2, 12), np.nan)])
