@@ -308,8 +308,13 @@ def drawn_plant_maps(task: BAUVYawTask, factors: np.ndarray) -> PlantMaps:
 
 def clip_observation(obs: np.ndarray, high: np.ndarray) -> np.ndarray:
     """A terminal observation inside ``Box(-high, high)``: NaN (a non-finite termination) as 0,
-    values beyond the bounds at the bounds. Only terminating steps can leave the bounds."""
-    return np.clip(np.nan_to_num(obs, nan=0.0), -high, high)
+    values beyond the bounds at the bounds. Only terminating steps can leave the bounds.
+
+    The result of ``np.clip(np.nan_to_num(obs, nan=0.0), -high, high)`` in two passes instead of
+    nan_to_num's six (clip takes +-inf to the bounds; NaN passes clip and is then set to 0)."""
+    out = np.clip(obs, -high, high)
+    np.copyto(out, 0.0, where=np.isnan(out))
+    return out
 
 
 # ----------------------------------------------------------------------------- actuator, outcome, info

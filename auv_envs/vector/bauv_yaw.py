@@ -29,6 +29,7 @@ from auv_envs.tasks.bauv_yaw import (
     R,
     V,
     applied_action,
+    clip_observation,
     drawn_plant_maps,
     episode_draw_count,
     limit_bias,
@@ -378,7 +379,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         if self._sensor is not None:  # the measured fields are the observation's head
             measured = self._sensor.observed()
             if check_finite or (np.abs(measured) > self._measured_high).any():
-                measured = np.clip(np.nan_to_num(measured, nan=0.0), -self._measured_high, self._measured_high)
+                measured = clip_observation(measured, self._measured_high)
             obs[:, : len(measured)] = measured.T
         return obs
 
