@@ -104,6 +104,18 @@ def test_run_evaluation_refuses_bad_settings_before_running(keyword: str, value:
         evaluation.run_evaluation(rows, **{keyword: value})
 
 
+def test_controller_none_plans_only_the_agent_rows() -> None:
+    """``--controller none`` with agents: the agents' rows and no baseline; alone or mixed it is refused."""
+    agent = str(REPO / "agents" / "models" / "bauv-ppo-state.zip")
+    with_thesis = evaluation.plan_rows([SCENARIO], None, agents=[agent])
+    only_agents = evaluation.plan_rows([SCENARIO], ["none"], agents=[agent])
+    assert [r.controller.label for r in only_agents] == ["agent:bauv-ppo-state"]
+    assert [r.controller.label for r in with_thesis] == ["mrac-state", "agent:bauv-ppo-state"]
+    for controllers, agents in ((["none"], []), (["none", "lqi"], [agent])):
+        with pytest.raises(evaluation.UsageError, match="stands alone and needs at least one --agent"):
+            evaluation.plan_rows([SCENARIO], controllers, agents=agents)
+
+
 def test_an_existing_markdown_file_outside_the_markers_is_replaced_and_out_reused(tmp_path: Path) -> None:
     out, md = tmp_path / "out", tmp_path / "docs" / "tables.md"
     md.parent.mkdir()

@@ -29,6 +29,7 @@ from baselines.evaluation.execute import DEFAULT_INTERSAMPLE_POINTS, run_evaluat
 from baselines.evaluation.journal import JOURNAL_NAME, JournalError, read_arguments
 from baselines.evaluation.plan import (
     AGENT_SOURCE,
+    NO_BASELINE,
     THESIS,
     UsageError,
     parse_overrides,
@@ -89,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--controller",
         action="append",
         metavar="NAME",
-        help=f"baselines.make names, or '{THESIS}' for each case's own (repeat or comma-separate); default: {THESIS}",
+        help=f"baselines.make names, or '{THESIS}' for each case's own (repeat or comma-separate); default: {THESIS}; "
+        f"'{NO_BASELINE}': only the --agent rows",
     )
     add("--agent", action="append", default=[], metavar="PATH", help="a trained agent (model file); repeatable")
     add(

@@ -25,6 +25,7 @@ from baselines.evaluation.options import parse_qualified
 __all__ = [
     "AGENT_SOURCE",
     "BASELINE",
+    "NO_BASELINE",
     "THESIS",
     "ControllerSpec",
     "RowPlan",
@@ -37,6 +38,9 @@ __all__ = [
 
 #: Controller token meaning "the scenario's own thesis controller(s)".
 THESIS = "thesis"
+#: Controller token meaning "no baseline": only the ``agents`` rows (e.g. agents evaluated apart from
+#: the baselines they are compared with, on the same paired seeds).
+NO_BASELINE = "none"
 #: ``ControllerSpec.kind`` of a baseline (``baselines.make``); any other kind names a policy source.
 BASELINE = "baseline"
 #: The policy source of ``--agent PATH`` rows (and their ``kind``).
@@ -125,9 +129,14 @@ def plan_rows(
     """
     tokens = list(controllers) if controllers else [THESIS]
     registered = baselines.names()
+    if NO_BASELINE in tokens:
+        if len(tokens) > 1 or not agents:
+            raise UsageError(f"--controller {NO_BASELINE} stands alone and needs at least one --agent")
+        tokens = []
     for token in tokens:
         if token != THESIS and token not in registered:
-            raise UsageError(f"unknown controller {token!r}; valid: {', '.join([THESIS, *registered])}")
+            valid = ", ".join([THESIS, NO_BASELINE, *registered])
+            raise UsageError(f"unknown controller {token!r}; valid: {valid}")
     agent_specs = _agent_specs(agents)
 
     rows: list[RowPlan] = []
