@@ -55,6 +55,7 @@ __all__ = ["MPC", "MPCDesign", "condensed_prediction", "linearize_dive_plane"]
 _DIVE_FIELDS = ("w", "q", "z", "theta", "z_ref", "U")
 _BAUV_HORIZON = 20
 _DIVE_HORIZON = 30
+_ROUNDING_STEPS = 8  # float32 ulps an action may be moved to keep its change within the rate limit
 _SLACK_WEIGHT = 1e4  # slack penalty per rad of pitch violation, relative to the Bryson pitch weight
 
 
@@ -157,6 +158,7 @@ class _Plan:
         design: MPCDesign,
         pitch_index: int | None = None,
         pitch_weight: float = 0.0,
+        step_limit: float | None = None,
     ) -> None:
         nx, ny = Ad.shape[0], C.shape[0]
         nd = 1
@@ -183,8 +185,15 @@ class _Plan:
             slack_weight = _SLACK_WEIGHT * pitch_weight
             H = scipy.linalg.block_diag(H, [[2.0 * slack_weight]])
             self.slack_linear = slack_weight
-        self.qp = DenseQP(H, G, design.solver)
         self.n_var = H.shape[0]
+        #: The largest input change per decision [rad] (None: no rate rows, the QP as without them).
+        self.step_limit = step_limit
+        if step_limit is not None:  # rows mu_j - mu_{j-1}, j = 1..N-1 (u_j - u_{j-1}: u_t - d^ cancels)
+            D = np.zeros((N - 1, self.n_var))
+            D[:, 1:N] += np.eye(N - 1)
+            D[:, : N - 1] -= np.eye(N - 1)
+            G = D if G is None else np.vstack([G, D])
+        self.qp = DenseQP(H, G, design.solver)
         # Steady state (x_t, u_t) for the output reference: [[Ad - I, Bd], [c^T, 0]] (x_t, u_t) = rhs.
         target = np.zeros((nx + 1, nx + 1))
         target[:nx, :nx], target[:nx, nx], target[nx, :nx] = Ad - np.eye(nx), Bd, track
@@ -213,17 +222,30 @@ class _Plan:
         u_max: float,
         pitch_bounds: tuple[float, float] | None = None,
         shortcut: bool = True,
+        previous: float = 0.0,
     ) -> tuple[np.ndarray, bool]:
-        """The input deviations ``mu (N,)`` and whether the QP was solved."""
-        N = self.N
+        """The input deviations ``mu (N,)`` and whether the QP was solved.
+
+        ``previous``: the input applied over the last interval (read only with ``step_limit``).
+        """
+        N, limit = self.N, self.step_limit
         mu = self.K_free @ xi0
         low, high = -u_max - u_target, u_max - u_target
+        if limit is not None:  # the first move's rate bound joins its box: |u_0 - previous| <= limit
+            low0, high0 = max(-u_max, previous - limit) - u_target, min(u_max, previous + limit) - u_target
         if shortcut and mu.min() >= low and mu.max() <= high:
-            if self.pitch_index is None or pitch_bounds is None:
+            feasible = True
+            if limit is not None:
+                steps = np.diff(mu)
+                feasible = (
+                    low0 <= mu[0] <= high0 and steps.min(initial=0.0) >= -limit and steps.max(initial=0.0) <= limit
+                )
+            if feasible and (self.pitch_index is None or pitch_bounds is None):
                 return mu, True
-            pitch = self.pitch_free @ xi0
-            if pitch.min() >= pitch_bounds[0] and pitch.max() <= pitch_bounds[1]:
-                return mu, True  # the KKT conditions hold with the slack at 0 (its cost is increasing)
+            if feasible:
+                pitch = self.pitch_free @ xi0
+                if pitch.min() >= pitch_bounds[0] and pitch.max() <= pitch_bounds[1]:
+                    return mu, True  # the KKT conditions hold with the slack at 0 (its cost is increasing)
         f = self.F @ xi0
         lower = np.full(self.n_var, -u_max - u_target)
         upper = np.full(self.n_var, u_max - u_target)
@@ -234,6 +256,10 @@ class _Plan:
             lower[N], upper[N] = 0.0, np.inf
             lower = np.concatenate([lower, lo - free, np.full(N, -np.inf)])
             upper = np.concatenate([upper, np.full(N, np.inf), hi - free])
+        if limit is not None:
+            lower[0], upper[0] = low0, high0
+            lower = np.concatenate([lower, np.full(N - 1, -limit)])
+            upper = np.concatenate([upper, np.full(N - 1, limit)])
         x, ok = self.qp.solve(f, lower, upper)
         return x[:N], ok
 
@@ -256,6 +282,7 @@ class MPC(Policy):
         self.T = float(self.env.T)
         d = self.design
         self._plans: dict[float, tuple[_Plan, np.ndarray, float]] = {}
+        self._actuator_settings()
         if self.dive_plane:
             if not hasattr(self.env, "nominal_model"):
                 raise TypeError("mpc needs a BAUVYaw-v0 or DivePlane-v0 environment")
@@ -275,7 +302,9 @@ class MPC(Policy):
             psi = np.array([0.0, 0.0, 1.0])
             C = np.eye(3) if self.full_state else psi[None]
             try:
-                plan = _Plan(sd.Ad, sd.Bd, C, psi, Q, 1.0 / self.u_max**2, self.N, self.T, d)
+                plan = _Plan(
+                    sd.Ad, sd.Bd, C, psi, Q, 1.0 / self.u_max**2, self.N, self.T, d, step_limit=self.step_limit
+                )
             except ValueError as err:
                 raise SettingError(f"mpc: {err}; check output_tolerance") from None
             self._plans[0.0] = (plan, np.zeros(3), 0.0)
@@ -284,6 +313,24 @@ class MPC(Policy):
         #: Try the unconstrained minimizer first (exact when feasible); False sends every decision
         #: to the QP backend (to exercise or time it).
         self.shortcut = True
+
+    def _actuator_settings(self) -> None:
+        """The env's rate limit as the largest input change per decision [rad] (``step_limit``,
+        None: off) and, on the dive plane, its servo's decay per interval (the previous-input
+        bookkeeping mirrors it), read from the env's settings (``env.config``) as the env computes them."""
+        config = getattr(self.env, "config", None)
+        self.servo_decay = None
+        if self.dive_plane:
+            rate = getattr(config, "fin_rate_limit", None)
+            limit = None if rate is None else rate * config.dt  # the env's fin_step_limit, the same product
+            tau = float(getattr(config, "fin_time_constant", 0.0) or 0.0)
+            if tau > 0.0:
+                self.servo_decay = math.exp(-config.dt / tau)
+        else:
+            limit = getattr(config, "bias_rate_limit", None)
+        if limit is not None and not (isinstance(limit, float) and 0.0 < limit < math.inf):
+            raise SettingError(f"mpc: the env's rate limit must be a positive number of rad per step, got {limit!r}")
+        self.step_limit: float | None = limit
 
     def _dive_plan(self, U: float) -> tuple[_Plan, np.ndarray, float]:
         """The plan at speed U (built once per speed: the fixed linearization about trim)."""
@@ -297,7 +344,8 @@ class MPC(Policy):
             Q = bryson([math.inf, math.inf, tol, self.pitch_limit, tol * self.design.integral_time])
             try:
                 track = np.array([0.0, 0.0, 1.0, 0.0])
-                plan = _Plan(Ad, Bd, np.eye(4), track, Q, 1.0 / self.u_max**2, self.N, self.T, self.design, 3, Q[3, 3])
+                R = 1.0 / self.u_max**2
+                plan = _Plan(Ad, Bd, np.eye(4), track, Q, R, self.N, self.T, self.design, 3, Q[3, 3], self.step_limit)
             except ValueError as err:
                 raise SettingError(f"mpc: {err}; check output_tolerance, pitch_limit") from None
             self._plans[key] = (plan, x_trim, delta_trim)
@@ -315,23 +363,29 @@ class MPC(Policy):
             "q": np.zeros(n),
             "plan": np.full((n, self.N), np.nan),
             "started": np.zeros(n, dtype=bool),
+            # The input applied over the previous interval [rad] (with a rate limit): the env's
+            # actuator starts every episode at 0.
+            "previous": np.zeros(n),
         }
 
     def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
         n = observation.shape[0]
         prior, plans, q = state["prior"].copy(), state["plan"].copy(), state["q"].copy()
+        previous = state["previous"].copy()
         u = np.empty(n)
         for i in range(n):
-            u[i], plans[i], prior[i], q[i] = self._act_row(
-                observation[i], prior[i], plans[i], float(q[i]), bool(state["started"][i])
+            u[i], plans[i], prior[i], q[i], previous[i] = self._act_row(
+                observation[i], prior[i], plans[i], float(q[i]), bool(state["started"][i]), float(previous[i])
             )
-        state["prior"], state["plan"], state["q"] = prior, plans, q
+        state["prior"], state["plan"], state["q"], state["previous"] = prior, plans, q, previous
         state["started"] = np.ones(n, dtype=bool)
+        if self.step_limit is not None:
+            return u[:, None]  # already the normalized actions the env receives (see _command)
         return (u / self.u_max)[:, None]
 
     def _act_row(
-        self, obs: np.ndarray, prior: np.ndarray, plan_inputs: np.ndarray, q: float, started: bool
-    ) -> tuple[float, np.ndarray, np.ndarray, float]:
+        self, obs: np.ndarray, prior: np.ndarray, plan_inputs: np.ndarray, q: float, started: bool, previous: float
+    ) -> tuple[float, np.ndarray, np.ndarray, float, float]:
         self.diagnostics["decisions"] += 1
         if self.dive_plane:
             plan, x_trim, u_trim = self._dive_plan(obs[5])
@@ -358,7 +412,7 @@ class MPC(Policy):
             error = obs[2] - obs[4] if self.full_state else obs[0] - obs[2]
         xi0 = np.concatenate([estimate[: self.nx] - x_t, [q]])
         backend_before = plan.qp.backend_solves
-        mu, ok = plan.solve(xi0, u_target, self.u_max, bounds, self.shortcut)
+        mu, ok = plan.solve(xi0, u_target, self.u_max, bounds, self.shortcut, previous)
         self.diagnostics["qp_solves"] += plan.qp.backend_solves - backend_before
         if ok:  # absolute inputs; u_target is the absolute steady input
             inputs = np.minimum(np.maximum(mu + u_target, -self.u_max), self.u_max)
@@ -366,11 +420,45 @@ class MPC(Policy):
             self.diagnostics["solver_failures"] += 1
             shifted = np.concatenate([plan_inputs[1:], plan_inputs[-1:]])
             inputs = np.where(np.isnan(shifted), min(max(u_target, -self.u_max), self.u_max), shifted)
+            if self.step_limit is not None:  # the next move projected onto the rate limit
+                inputs[0] = min(max(inputs[0], previous - self.step_limit), previous + self.step_limit)
         u = float(inputs[0])
-        deviation = u - u_trim
+        action = applied = u
+        if self.step_limit is not None:
+            action, u, applied = self._command(u, previous)
+            inputs[0] = u
+        deviation = applied - u_trim  # the input the plant gets over the interval
         next_prior = plan.Ae @ estimate + plan.Be * deviation
         if not self.dive_plane:
             next_prior[:3] += self.du
         if abs(u) < self.u_max:  # conditional integration: q is held at the input limit (no windup)
             q += self.T * error
-        return u, inputs, next_prior, q
+        if self.step_limit is not None:
+            return action, inputs, next_prior, q, applied
+        return u, inputs, next_prior, q, previous
+
+    def _command(self, u: float, previous: float) -> tuple[float, float, float]:
+        """``(normalized action, commanded input, applied input)`` for the planned input ``u``.
+
+        The env receives the action in the action space's dtype (float32) and computes the command
+        ``a * control_limit``, then its actuator (servo, then the rate limit) from the previously
+        applied input. The action is rounded here as the env will see it and moved by float32
+        ulps towards ``previous`` while the change exceeds the limit (the plan meets it to the QP's
+        tolerance; a rounding could exceed it by an ulp), so the env's limiter never acts. The
+        applied input mirrors the env's actuator exactly.
+        """
+        limit, decay = self.step_limit, self.servo_decay
+        dtype = self._action_dtype.type
+        a = dtype(min(max(u / self.u_max, -1.0), 1.0))
+        for _ in range(_ROUNDING_STEPS):
+            command = float(a) * self.u_max
+            target = command if decay is None else command + (previous - command) * decay
+            change = target - previous
+            if -limit <= change <= limit:
+                break
+            a = np.nextafter(a, dtype(-np.inf if change > limit else np.inf))
+        else:
+            command = float(a) * self.u_max
+            target = command if decay is None else command + (previous - command) * decay
+            change = min(max(target - previous, -limit), limit)  # the env's limiter acts (a limit below an ulp)
+        return float(a), command, previous + change
