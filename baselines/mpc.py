@@ -440,25 +440,30 @@ class MPC(Policy):
     def _command(self, u: float, previous: float) -> tuple[float, float, float]:
         """``(normalized action, commanded input, applied input)`` for the planned input ``u``.
 
-        The env receives the action in the action space's dtype (float32) and computes the command
-        ``a * control_limit``, then its actuator (servo, then the rate limit) from the previously
-        applied input. The action is rounded here as the env will see it and moved by float32
-        ulps towards ``previous`` while the change exceeds the limit (the plan meets it to the QP's
-        tolerance; a rounding could exceed it by an ulp), so the env's limiter never acts. The
-        applied input mirrors the env's actuator exactly.
+        The env receives the action in the action space's dtype (float32), computes the command
+        ``a * control_limit`` and then its actuator (servo, then the rate limit) from the input
+        applied over the previous interval. The action is rounded here as the env will see it; when
+        the rounding (or the QP's tolerance) puts the change beyond the limit, the action is
+        replaced by the rounded bound and moved by ulps towards ``previous`` until the change is
+        within it, so the env's limiter never acts. The applied input mirrors the env's actuator.
         """
         limit, decay = self.step_limit, self.servo_decay
         dtype = self._action_dtype.type
         a = dtype(min(max(u / self.u_max, -1.0), 1.0))
-        for _ in range(_ROUNDING_STEPS):
+        for attempt in range(_ROUNDING_STEPS):
             command = float(a) * self.u_max
             target = command if decay is None else command + (previous - command) * decay
             change = target - previous
             if -limit <= change <= limit:
                 break
-            a = np.nextafter(a, dtype(-np.inf if change > limit else np.inf))
-        else:
+            side = 1.0 if change > limit else -1.0
+            if attempt == 0:  # the command at the bound: change (c - p)(1 - decay) = side * limit
+                bound = previous + side * limit / (1.0 if decay is None else 1.0 - decay)
+                a = dtype(min(max(bound / self.u_max, -1.0), 1.0))
+            else:
+                a = np.nextafter(a, dtype(-side * np.inf))
+        else:  # not reached for limits above the float32 resolution of the command
             command = float(a) * self.u_max
             target = command if decay is None else command + (previous - command) * decay
-            change = min(max(target - previous, -limit), limit)  # the env's limiter acts (a limit below an ulp)
+            change = min(max(target - previous, -limit), limit)
         return float(a), command, previous + change
