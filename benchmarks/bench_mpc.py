@@ -8,7 +8,8 @@ interface checks, estimator, target, QP) and reports the mean time per decision,
 over the decisions where a constraint was active (the QP backend ran), and the ratio to one
 ``env.step`` of the unwrapped env measured in the same run. Goals at the documented horizons
 (BAUV 20, dive plane 30 decisions): mean decision <= 10x one BAUVYaw-v0 step and <= 20x one
-DivePlane-v0 step. Figures are the best of several repeats of the process CPU time.
+DivePlane-v0 step, with and without the env's rate limit (the rate rows of the QP). Figures
+are the best of several repeats of the process CPU time.
 """
 
 from __future__ import annotations
@@ -29,7 +30,10 @@ CASES = (
     ("BAUV ch4-A3 (turn)", "BAUVYaw-v0", {"scenario": "ch4-A3"}, {}, 10.0),
     # A tight limit and heading tolerance: the bias limit is active at the start of the turn.
     ("BAUV ch4-A3, max_bias 8 deg", "BAUVYaw-v0", {"scenario": "ch4-A3", "max_bias": 8 * DEG}, _TIGHT, 10.0),
+    # The rate limits on: the rate rows bind at most decisions of the turn / the dive.
+    ("BAUV ch4-A3, bias rate 1 deg", "BAUVYaw-v0", {"scenario": "ch4-A3", "bias_rate_limit": 1 * DEG}, {}, 10.0),
     ("dive plane ch3-A2", "DivePlane-v0", {"scenario": "ch3-A2"}, {}, 20.0),
+    ("dive ch3-A2, fin rate 0.5 rad/s", "DivePlane-v0", {"scenario": "ch3-A2", "fin_rate_limit": 0.5}, {}, 20.0),
 )
 
 
@@ -83,7 +87,7 @@ def decision_times(env_id: str, kwargs: dict, design: dict, observations: list[n
 
 def main() -> None:
     print(
-        f"{'case':30s} {'solver':6s} {'env step':>10s} {'decision':>10s} {'ratio':>7s} {'goal':>5s} "
+        f"{'case':32s} {'solver':6s} {'env step':>10s} {'decision':>10s} {'ratio':>7s} {'goal':>5s} "
         f"{'active QP':>10s} {'#active':>8s}"
     )
     for label, env_id, kwargs, design, goal in CASES:
@@ -93,7 +97,7 @@ def main() -> None:
             mean, active, count = decision_times(env_id, kwargs, {**design, "solver": solver}, observations)
             active_text = f"{active * 1e6:8.1f}us" if count else "       -"
             print(
-                f"{label:30s} {solver:6s} {step * 1e6:8.1f}us {mean * 1e6:8.1f}us {mean / step:7.1f} {goal:5.0f} "
+                f"{label:32s} {solver:6s} {step * 1e6:8.1f}us {mean * 1e6:8.1f}us {mean / step:7.1f} {goal:5.0f} "
                 f"{active_text:>10s} {count:8d}"
             )
 
