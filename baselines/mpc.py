@@ -3,14 +3,16 @@
 One linear model per plant, from the env's *nominal* model only:
 
 * BAUVYaw-v0: the exact sampled-data model (4.6) ``x[k+1] = Ad x + Bd beta + d_u``, ``x = (v, r, psi)``;
-  constraint ``|beta| <= max_bias``. (A bias-rate constraint is not modelled: the env has no
-  bias-rate limit.)
+  constraint ``|beta| <= max_bias``, and with the env's ``bias_rate_limit`` L the rate
+  constraint ``|beta_j - beta_{j-1}| <= L`` over the horizon (below).
 * DivePlane-v0: the nonlinear model (3.1) linearized about its constant-depth trim ``(w_t, 0, z, theta_t,
   delta_t)`` at the observed speed U (a Jacobian of the nominal vector field, discretized exactly
   for the fin held over ``dt``); constraint ``|delta_s| <= control_limit`` (20 deg) and the pitch
   bound ``|theta| <= pitch_limit`` as a soft constraint (one slack over the horizon, exact
   penalty). A fixed linearization suffices for the thesis cases (tested: nominal and +-25 %
-  plants complete the ch3 cases with the fin inside its limit).
+  plants complete the ch3 cases with the fin inside its limit). With the env's ``fin_rate_limit``
+  R also ``|delta_j - delta_{j-1}| <= R dt``. The env's servo (``fin_time_constant``) is not in
+  the model; the previous-fin bookkeeping below mirrors it.
 
 Offset-free tracking: the model is augmented with a constant input disturbance ``d`` (``u + d``
 enters the plant) and a steady-state Kalman filter estimates ``(x, d)`` from the observation
@@ -21,15 +23,29 @@ Then the MPC regulates ``xi = x^ - x_t``, ``mu = u - u_t + d^`` with the condens
 
     min  sum_{j=1}^{N-1} xi_j^T Q xi_j + xi_N^T P xi_N + sum_{j=0}^{N-1} R mu_j^2 (+ slack penalty)
     s.t. |mu_j + u_t - d^| <= u_max (and the soft pitch rows),
+         |u_0 - u_prev| <= L, |mu_j - mu_{j-1}| <= L for j = 1..N-1 (with a rate limit L),
 
 ``P`` the DARE solution (the unconstrained LQR's cost-to-go). Weights by Bryson's rule:
 ``Q = diag(1/tol^2)`` on the output (heading 2 deg / depth 0.5 m; dive plane also pitch at its
 limit), ``R = 1/u_max^2``. Horizons: 20 steps (2.5 s) for the BAUV, 30 steps (1.5 s at dt = 0.05 s)
 for the dive plane.
 
+Rate limit (read from the env's settings, ``env.config``: BAUV ``bias_rate_limit`` [rad per
+decision], dive plane ``fin_rate_limit * dt``): ``u_prev`` is the input the env applied over the
+previous interval. Each row tracks it from its own previous action, as the env computes it: the
+float32 action times ``control_limit``, then the env's actuator (dive plane: its servo, then the
+clip of the change to +-L); an episode start resets it to the env's initial 0. The first move's
+rate bound joins its box bound (a bound on ``mu_0``), the others are ``N - 1`` rows of the QP.
+The action is emitted rounded as the env receives it, moved within the limit when the rounding
+(or the QP's tolerance) would exceed it, so the env's limiter never acts under any plant: the
+applied input is the commanded one (up to the env's own ``previous + change`` rounding; with the
+servo, the servo's response to it), and the estimator gets the applied input. Off, the QP has
+no rate rows and every action is the same bit for bit as without this option.
+
 QP: :class:`baselines.qp.DenseQP` (DAQP by default, warm-started; ``solver="osqp"`` too). A
 failed solve applies the next move of the row's last feasible plan (shifted; the target input
-before any plan), counted in ``diagnostics["solver_failures"]``; the action is never NaN.
+before any plan; projected onto ``u_prev +- L`` with a rate limit), counted in
+``diagnostics["solver_failures"]``; the action is never NaN.
 ``diagnostics`` also counts ``decisions`` and ``qp_solves`` (decisions where a constraint was
 active and the backend ran).
 """

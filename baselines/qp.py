@@ -14,11 +14,13 @@ when the backend reports anything but success or the result is not finite (the c
 back, nothing raises).
 
 Why DAQP by default: on the MPC problems of this package (20 box-bounded variables for the
-BAUV; 31 variables and 60 soft-constraint rows for the dive plane) the dual active-set method
-solves to machine precision in a few iterations: about 90 us (BAUV) and 115 us (dive plane) per
-constrained decision, against about 0.5 ms and several ms for OSQP at the tolerance (1e-9,
-polished) that meets the 1e-6 agreement with a second solver (benchmarks/bench_mpc.py prints
-both). OSQP stays available (``solver="osqp"``).
+BAUV; 31 variables and 60 soft-constraint rows for the dive plane; with an actuator rate limit
+also N - 1 rate rows) the dual active-set method solves to machine precision in a few
+iterations: about 100-130 us (BAUV) and 120-150 us (dive plane) per constrained decision,
+against 0.5-2 ms and several ms for OSQP at the tolerance (1e-9, polished) that meets the 1e-6
+agreement with a second solver (benchmarks/bench_mpc.py prints both). OSQP stays available
+(``solver="osqp"``); on some dive-plane instances with rate rows it stops at its iteration
+limit (a failed solve, the caller's fallback).
 """
 
 from __future__ import annotations
