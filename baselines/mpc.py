@@ -3,14 +3,16 @@
 One linear model per plant, from the env's *nominal* model only:
 
 * BAUVYaw-v0: the exact sampled-data model (4.6) ``x[k+1] = Ad x + Bd beta + d_u``, ``x = (v, r, psi)``;
-  constraint ``|beta| <= max_bias``. (A bias-rate constraint is not modelled: the env has no
-  bias-rate limit.)
+  constraint ``|beta| <= max_bias``, and with the env's ``bias_rate_limit`` L the rate
+  constraint ``|beta_j - beta_{j-1}| <= L`` over the horizon (below).
 * DivePlane-v0: the nonlinear model (3.1) linearized about its constant-depth trim ``(w_t, 0, z, theta_t,
   delta_t)`` at the observed speed U (a Jacobian of the nominal vector field, discretized exactly
   for the fin held over ``dt``); constraint ``|delta_s| <= control_limit`` (20 deg) and the pitch
   bound ``|theta| <= pitch_limit`` as a soft constraint (one slack over the horizon, exact
   penalty). A fixed linearization suffices for the thesis cases (tested: nominal and +-25 %
-  plants complete the ch3 cases with the fin inside its limit).
+  plants complete the ch3 cases with the fin inside its limit). With the env's ``fin_rate_limit``
+  R also ``|delta_j - delta_{j-1}| <= R dt``. The env's servo (``fin_time_constant``) is not in
+  the model; the previous-fin bookkeeping below mirrors it.
 
 Offset-free tracking: the model is augmented with a constant input disturbance ``d`` (``u + d``
 enters the plant) and a steady-state Kalman filter estimates ``(x, d)`` from the observation
@@ -21,15 +23,29 @@ Then the MPC regulates ``xi = x^ - x_t``, ``mu = u - u_t + d^`` with the condens
 
     min  sum_{j=1}^{N-1} xi_j^T Q xi_j + xi_N^T P xi_N + sum_{j=0}^{N-1} R mu_j^2 (+ slack penalty)
     s.t. |mu_j + u_t - d^| <= u_max (and the soft pitch rows),
+         |u_0 - u_prev| <= L, |mu_j - mu_{j-1}| <= L for j = 1..N-1 (with a rate limit L),
 
 ``P`` the DARE solution (the unconstrained LQR's cost-to-go). Weights by Bryson's rule:
 ``Q = diag(1/tol^2)`` on the output (heading 2 deg / depth 0.5 m; dive plane also pitch at its
 limit), ``R = 1/u_max^2``. Horizons: 20 steps (2.5 s) for the BAUV, 30 steps (1.5 s at dt = 0.05 s)
 for the dive plane.
 
+Rate limit (read from the env's settings, ``env.config``: BAUV ``bias_rate_limit`` [rad per
+decision], dive plane ``fin_rate_limit * dt``): ``u_prev`` is the input the env applied over the
+previous interval. Each row tracks it from its own previous action, as the env computes it: the
+float32 action times ``control_limit``, then the env's actuator (dive plane: its servo, then the
+clip of the change to +-L); an episode start resets it to the env's initial 0. The first move's
+rate bound joins its box bound (a bound on ``mu_0``), the others are ``N - 1`` rows of the QP.
+The action is emitted rounded as the env receives it, moved within the limit when the rounding
+(or the QP's tolerance) would exceed it, so the env's limiter never acts under any plant: the
+applied input is the commanded one (up to the env's own ``previous + change`` rounding; with the
+servo, the servo's response to it), and the estimator gets the applied input. Off, the QP has
+no rate rows and every action is the same bit for bit as without this option.
+
 QP: :class:`baselines.qp.DenseQP` (DAQP by default, warm-started; ``solver="osqp"`` too). A
 failed solve applies the next move of the row's last feasible plan (shifted; the target input
-before any plan), counted in ``diagnostics["solver_failures"]``; the action is never NaN.
+before any plan; projected onto ``u_prev +- L`` with a rate limit), counted in
+``diagnostics["solver_failures"]``; the action is never NaN.
 ``diagnostics`` also counts ``decisions`` and ``qp_solves`` (decisions where a constraint was
 active and the backend ran).
 """
@@ -55,6 +71,7 @@ __all__ = ["MPC", "MPCDesign", "condensed_prediction", "linearize_dive_plane"]
 _DIVE_FIELDS = ("w", "q", "z", "theta", "z_ref", "U")
 _BAUV_HORIZON = 20
 _DIVE_HORIZON = 30
+_ROUNDING_STEPS = 8  # float32 ulps an action may be moved to keep its change within the rate limit
 _SLACK_WEIGHT = 1e4  # slack penalty per rad of pitch violation, relative to the Bryson pitch weight
 
 
@@ -157,6 +174,7 @@ class _Plan:
         design: MPCDesign,
         pitch_index: int | None = None,
         pitch_weight: float = 0.0,
+        step_limit: float | None = None,
     ) -> None:
         nx, ny = Ad.shape[0], C.shape[0]
         nd = 1
@@ -183,8 +201,15 @@ class _Plan:
             slack_weight = _SLACK_WEIGHT * pitch_weight
             H = scipy.linalg.block_diag(H, [[2.0 * slack_weight]])
             self.slack_linear = slack_weight
-        self.qp = DenseQP(H, G, design.solver)
         self.n_var = H.shape[0]
+        #: The largest input change per decision [rad] (None: no rate rows, the QP as without them).
+        self.step_limit = step_limit
+        if step_limit is not None:  # rows mu_j - mu_{j-1}, j = 1..N-1 (u_j - u_{j-1}: u_t - d^ cancels)
+            D = np.zeros((N - 1, self.n_var))
+            D[:, 1:N] += np.eye(N - 1)
+            D[:, : N - 1] -= np.eye(N - 1)
+            G = D if G is None else np.vstack([G, D])
+        self.qp = DenseQP(H, G, design.solver)
         # Steady state (x_t, u_t) for the output reference: [[Ad - I, Bd], [c^T, 0]] (x_t, u_t) = rhs.
         target = np.zeros((nx + 1, nx + 1))
         target[:nx, :nx], target[:nx, nx], target[nx, :nx] = Ad - np.eye(nx), Bd, track
@@ -213,17 +238,30 @@ class _Plan:
         u_max: float,
         pitch_bounds: tuple[float, float] | None = None,
         shortcut: bool = True,
+        previous: float = 0.0,
     ) -> tuple[np.ndarray, bool]:
-        """The input deviations ``mu (N,)`` and whether the QP was solved."""
-        N = self.N
+        """The input deviations ``mu (N,)`` and whether the QP was solved.
+
+        ``previous``: the input applied over the last interval (read only with ``step_limit``).
+        """
+        N, limit = self.N, self.step_limit
         mu = self.K_free @ xi0
         low, high = -u_max - u_target, u_max - u_target
+        if limit is not None:  # the first move's rate bound joins its box: |u_0 - previous| <= limit
+            low0, high0 = max(-u_max, previous - limit) - u_target, min(u_max, previous + limit) - u_target
         if shortcut and mu.min() >= low and mu.max() <= high:
-            if self.pitch_index is None or pitch_bounds is None:
+            feasible = True
+            if limit is not None:
+                steps = np.diff(mu)
+                feasible = (
+                    low0 <= mu[0] <= high0 and steps.min(initial=0.0) >= -limit and steps.max(initial=0.0) <= limit
+                )
+            if feasible and (self.pitch_index is None or pitch_bounds is None):
                 return mu, True
-            pitch = self.pitch_free @ xi0
-            if pitch.min() >= pitch_bounds[0] and pitch.max() <= pitch_bounds[1]:
-                return mu, True  # the KKT conditions hold with the slack at 0 (its cost is increasing)
+            if feasible:
+                pitch = self.pitch_free @ xi0
+                if pitch.min() >= pitch_bounds[0] and pitch.max() <= pitch_bounds[1]:
+                    return mu, True  # the KKT conditions hold with the slack at 0 (its cost is increasing)
         f = self.F @ xi0
         lower = np.full(self.n_var, -u_max - u_target)
         upper = np.full(self.n_var, u_max - u_target)
@@ -234,6 +272,10 @@ class _Plan:
             lower[N], upper[N] = 0.0, np.inf
             lower = np.concatenate([lower, lo - free, np.full(N, -np.inf)])
             upper = np.concatenate([upper, np.full(N, np.inf), hi - free])
+        if limit is not None:
+            lower[0], upper[0] = low0, high0
+            lower = np.concatenate([lower, np.full(N - 1, -limit)])
+            upper = np.concatenate([upper, np.full(N - 1, limit)])
         x, ok = self.qp.solve(f, lower, upper)
         return x[:N], ok
 
@@ -256,6 +298,7 @@ class MPC(Policy):
         self.T = float(self.env.T)
         d = self.design
         self._plans: dict[float, tuple[_Plan, np.ndarray, float]] = {}
+        self._actuator_settings()
         if self.dive_plane:
             if not hasattr(self.env, "nominal_model"):
                 raise TypeError("mpc needs a BAUVYaw-v0 or DivePlane-v0 environment")
@@ -275,7 +318,9 @@ class MPC(Policy):
             psi = np.array([0.0, 0.0, 1.0])
             C = np.eye(3) if self.full_state else psi[None]
             try:
-                plan = _Plan(sd.Ad, sd.Bd, C, psi, Q, 1.0 / self.u_max**2, self.N, self.T, d)
+                plan = _Plan(
+                    sd.Ad, sd.Bd, C, psi, Q, 1.0 / self.u_max**2, self.N, self.T, d, step_limit=self.step_limit
+                )
             except ValueError as err:
                 raise SettingError(f"mpc: {err}; check output_tolerance") from None
             self._plans[0.0] = (plan, np.zeros(3), 0.0)
@@ -284,6 +329,24 @@ class MPC(Policy):
         #: Try the unconstrained minimizer first (exact when feasible); False sends every decision
         #: to the QP backend (to exercise or time it).
         self.shortcut = True
+
+    def _actuator_settings(self) -> None:
+        """The env's rate limit as the largest input change per decision [rad] (``step_limit``,
+        None: off) and, on the dive plane, its servo's decay per interval (the previous-input
+        bookkeeping mirrors it), read from the env's settings (``env.config``) as the env computes them."""
+        config = getattr(self.env, "config", None)
+        self.servo_decay = None
+        if self.dive_plane:
+            rate = getattr(config, "fin_rate_limit", None)
+            limit = None if rate is None else rate * config.dt  # the env's fin_step_limit, the same product
+            tau = float(getattr(config, "fin_time_constant", 0.0) or 0.0)
+            if tau > 0.0:
+                self.servo_decay = math.exp(-config.dt / tau)
+        else:
+            limit = getattr(config, "bias_rate_limit", None)
+        if limit is not None and not (isinstance(limit, float) and 0.0 < limit < math.inf):
+            raise SettingError(f"mpc: the env's rate limit must be a positive number of rad per step, got {limit!r}")
+        self.step_limit: float | None = limit
 
     def _dive_plan(self, U: float) -> tuple[_Plan, np.ndarray, float]:
         """The plan at speed U (built once per speed: the fixed linearization about trim)."""
@@ -297,7 +360,8 @@ class MPC(Policy):
             Q = bryson([math.inf, math.inf, tol, self.pitch_limit, tol * self.design.integral_time])
             try:
                 track = np.array([0.0, 0.0, 1.0, 0.0])
-                plan = _Plan(Ad, Bd, np.eye(4), track, Q, 1.0 / self.u_max**2, self.N, self.T, self.design, 3, Q[3, 3])
+                R = 1.0 / self.u_max**2
+                plan = _Plan(Ad, Bd, np.eye(4), track, Q, R, self.N, self.T, self.design, 3, Q[3, 3], self.step_limit)
             except ValueError as err:
                 raise SettingError(f"mpc: {err}; check output_tolerance, pitch_limit") from None
             self._plans[key] = (plan, x_trim, delta_trim)
@@ -315,23 +379,29 @@ class MPC(Policy):
             "q": np.zeros(n),
             "plan": np.full((n, self.N), np.nan),
             "started": np.zeros(n, dtype=bool),
+            # The input applied over the previous interval [rad] (with a rate limit): the env's
+            # actuator starts every episode at 0.
+            "previous": np.zeros(n),
         }
 
     def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
         n = observation.shape[0]
         prior, plans, q = state["prior"].copy(), state["plan"].copy(), state["q"].copy()
+        previous = state["previous"].copy()
         u = np.empty(n)
         for i in range(n):
-            u[i], plans[i], prior[i], q[i] = self._act_row(
-                observation[i], prior[i], plans[i], float(q[i]), bool(state["started"][i])
+            u[i], plans[i], prior[i], q[i], previous[i] = self._act_row(
+                observation[i], prior[i], plans[i], float(q[i]), bool(state["started"][i]), float(previous[i])
             )
-        state["prior"], state["plan"], state["q"] = prior, plans, q
+        state["prior"], state["plan"], state["q"], state["previous"] = prior, plans, q, previous
         state["started"] = np.ones(n, dtype=bool)
+        if self.step_limit is not None:
+            return u[:, None]  # already the normalized actions the env receives (see _command)
         return (u / self.u_max)[:, None]
 
     def _act_row(
-        self, obs: np.ndarray, prior: np.ndarray, plan_inputs: np.ndarray, q: float, started: bool
-    ) -> tuple[float, np.ndarray, np.ndarray, float]:
+        self, obs: np.ndarray, prior: np.ndarray, plan_inputs: np.ndarray, q: float, started: bool, previous: float
+    ) -> tuple[float, np.ndarray, np.ndarray, float, float]:
         self.diagnostics["decisions"] += 1
         if self.dive_plane:
             plan, x_trim, u_trim = self._dive_plan(obs[5])
@@ -358,7 +428,7 @@ class MPC(Policy):
             error = obs[2] - obs[4] if self.full_state else obs[0] - obs[2]
         xi0 = np.concatenate([estimate[: self.nx] - x_t, [q]])
         backend_before = plan.qp.backend_solves
-        mu, ok = plan.solve(xi0, u_target, self.u_max, bounds, self.shortcut)
+        mu, ok = plan.solve(xi0, u_target, self.u_max, bounds, self.shortcut, previous)
         self.diagnostics["qp_solves"] += plan.qp.backend_solves - backend_before
         if ok:  # absolute inputs; u_target is the absolute steady input
             inputs = np.minimum(np.maximum(mu + u_target, -self.u_max), self.u_max)
@@ -366,11 +436,50 @@ class MPC(Policy):
             self.diagnostics["solver_failures"] += 1
             shifted = np.concatenate([plan_inputs[1:], plan_inputs[-1:]])
             inputs = np.where(np.isnan(shifted), min(max(u_target, -self.u_max), self.u_max), shifted)
+            if self.step_limit is not None:  # the next move projected onto the rate limit
+                inputs[0] = min(max(inputs[0], previous - self.step_limit), previous + self.step_limit)
         u = float(inputs[0])
-        deviation = u - u_trim
+        action = applied = u
+        if self.step_limit is not None:
+            action, u, applied = self._command(u, previous)
+            inputs[0] = u
+        deviation = applied - u_trim  # the input the plant gets over the interval
         next_prior = plan.Ae @ estimate + plan.Be * deviation
         if not self.dive_plane:
             next_prior[:3] += self.du
         if abs(u) < self.u_max:  # conditional integration: q is held at the input limit (no windup)
             q += self.T * error
-        return u, inputs, next_prior, q
+        if self.step_limit is not None:
+            return action, inputs, next_prior, q, applied
+        return u, inputs, next_prior, q, previous
+
+    def _command(self, u: float, previous: float) -> tuple[float, float, float]:
+        """``(normalized action, commanded input, applied input)`` for the planned input ``u``.
+
+        The env receives the action in the action space's dtype (float32), computes the command
+        ``a * control_limit`` and then its actuator (servo, then the rate limit) from the input
+        applied over the previous interval. The action is rounded here as the env will see it; when
+        the rounding (or the QP's tolerance) puts the change beyond the limit, the action is
+        replaced by the rounded bound and moved by ulps towards ``previous`` until the change is
+        within it, so the env's limiter never acts. The applied input mirrors the env's actuator.
+        """
+        limit, decay = self.step_limit, self.servo_decay
+        dtype = self._action_dtype.type
+        a = dtype(min(max(u / self.u_max, -1.0), 1.0))
+        for attempt in range(_ROUNDING_STEPS):
+            command = float(a) * self.u_max
+            target = command if decay is None else command + (previous - command) * decay
+            change = target - previous
+            if -limit <= change <= limit:
+                break
+            side = 1.0 if change > limit else -1.0
+            if attempt == 0:  # the command at the bound: change (c - p)(1 - decay) = side * limit
+                bound = previous + side * limit / (1.0 if decay is None else 1.0 - decay)
+                a = dtype(min(max(bound / self.u_max, -1.0), 1.0))
+            else:
+                a = np.nextafter(a, dtype(-side * np.inf))
+        else:  # not reached for limits above the float32 resolution of the command
+            command = float(a) * self.u_max
+            target = command if decay is None else command + (previous - command) * decay
+            change = min(max(target - previous, -limit), limit)
+        return float(a), command, previous + change
