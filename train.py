@@ -425,7 +425,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         wall = time.perf_counter() - start
         model.save(out / "model.zip")
-        extra = {"interrupted": True} if interrupt.count else {}
+        extra: dict[str, bool] = {"interrupted": True} if interrupt.count else {}
+        if record.budget_reached and not interrupt.count:
+            extra["budget_reached"] = True
         write_metadata(out / "model.zip", base_meta, model, venv, record, **extra)
     if (out / "best_model.zip").is_file():  # the best model's wall time is the run's up to now
         meta = json.loads((out / "best_model.json").read_text())

@@ -25,6 +25,8 @@ evaluation script treats a trained agent exactly as a baseline.
   ``evaluations``     the held-out evaluation history up to this model: ``timesteps``,
                       ``results`` and ``ep_lengths`` (as ``evaluations.npz``; resuming continues it)
   ``interrupted``     ``true`` if a signal stopped the run that saved this model
+  ``budget_reached``  ``true`` if ``--max-minutes`` ended training (``train_seconds`` reached the
+                      budget; counted over resumes): the run is complete with fewer steps
   ==================  ==================================================================
 
 The returned policy also carries ``env_id`` and ``env_kwargs`` (the training keywords an

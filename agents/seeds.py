@@ -88,12 +88,14 @@ def _saved(path: Path) -> dict[str, Any] | None:
 def resume_point(out: Path, total: int, final_episodes: int) -> tuple[str, Path | None]:
     """Where the run in ``out`` stands: ``("done", None)``, ``("resume", model)`` or ``("fresh", None)``.
 
-    Done: ``model.json`` has ``total`` steps, no interruption, and the final evaluation (if asked
-    for) was written. Otherwise the newest saved model with fewer than ``total`` steps (the
-    interrupted ``model.zip`` or a checkpoint) is the resume point; none means a fresh start.
+    Done: ``model.json`` has ``total`` steps or says its ``--max-minutes`` budget ended training
+    (``budget_reached``), no interruption, and the final evaluation (if asked for) was written.
+    Otherwise the newest saved model with fewer than ``total`` steps (the interrupted
+    ``model.zip`` or a checkpoint) is the resume point; none means a fresh start.
     """
     final = _saved(out / "model.zip") if (out / "model.zip").is_file() else None
-    if final is not None and int(final["num_timesteps"]) >= total and not final.get("interrupted"):
+    complete = final is not None and (int(final["num_timesteps"]) >= total or final.get("budget_reached") is True)
+    if complete and not final.get("interrupted"):
         if final_episodes == 0 or (out / "final_evaluation.md").is_file():
             return "done", None
     candidates = [out / "model.zip", *sorted((out / "checkpoints").glob("step_*.zip"))]

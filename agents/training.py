@@ -97,6 +97,7 @@ class RunRecord:
         self.lengths: list[list[int]] = [[int(n) for n in row] for row in history.get("ep_lengths", [])]
         self.previous_seconds = float(previous_seconds)
         self.start = time.perf_counter()
+        self.budget_reached = False  #: set when ``--max-minutes`` ended training (the run is complete)
 
     @property
     def best_mean_reward(self) -> float:
@@ -258,18 +259,18 @@ def training_callbacks(
             return True
 
     class TimeBudget(BaseCallback):
-        """Stops training (then saves and evaluates as usual) after ``minutes`` of wall time."""
+        """Stops training (then saves and evaluates as usual) when the run's wall time reaches
+        ``minutes``: the run's, so a resumed run counts the time its model was already trained
+        (``record.seconds()``) and a budget is spent once, however often the run is resumed."""
 
         def __init__(self, minutes: float) -> None:
             super().__init__()
-            self.seconds, self.start = 60.0 * minutes, time.perf_counter()
-
-        def _on_training_start(self) -> None:
-            self.start = time.perf_counter()
+            self.seconds = 60.0 * minutes
 
         def _on_step(self) -> bool:
-            if time.perf_counter() - self.start < self.seconds:
+            if record.seconds() < self.seconds:
                 return True
+            record.budget_reached = True
             print(f"time budget of {self.seconds / 60:.1f} min reached at {self.num_timesteps} steps", flush=True)
             return False
 

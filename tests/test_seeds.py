@@ -126,6 +126,30 @@ def test_unfinished_seed_resumes_and_finished_seed_is_kept(seeds_dir: Path, tmp_
     assert meta["evaluations"]["results"][0] == original["results"][0]  # the history before the checkpoint is kept
 
 
+def test_a_run_ended_by_its_time_budget_is_complete(tmp_path: Path, capsys) -> None:
+    """--max-minutes ends training with fewer than --timesteps steps: the metadata says so and rerunning
+    the --seeds command keeps the run (it does not train another budget); the budget counts the
+    time already trained, so a resume of the finished run stops at its first step."""
+    out = tmp_path / "out"
+    argv = [*tiny_argv(tmp_path, timesteps=100_000, final_episodes=0), "--max-minutes", "0.002", "--eval-freq", "0"]
+    assert train.main([*argv, "--seeds", "0", "--out", str(out)]) == 0
+    meta = agents.read_metadata(out / "seed-0")
+    assert meta["budget_reached"] is True and "interrupted" not in meta
+    assert 0 < meta["num_timesteps"] < 100_000 and meta["train_seconds"] >= 0.12
+    assert resume_point(out / "seed-0", 100_000, 0) == ("done", None)
+    before = (out / "seed-0" / "model.zip").stat().st_mtime_ns
+    capsys.readouterr()
+    assert train.main([*argv, "--seeds", "0", "--out", str(out)]) == 0
+    assert "seed 0: already trained" in capsys.readouterr().out
+    assert (out / "seed-0" / "model.zip").stat().st_mtime_ns == before
+    resumed = tmp_path / "resumed"
+    resume = ["--resume", str(out / "seed-0" / "model.zip"), "--out", str(resumed)]
+    assert train.main([*argv, *resume]) == 0
+    again = agents.read_metadata(resumed)
+    assert again["budget_reached"] is True
+    assert again["num_timesteps"] - meta["num_timesteps"] <= 2  # one step of the 2 envs, then the budget stops it
+
+
 @pytest.mark.parametrize(
     "extra, message",
     [
