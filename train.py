@@ -5,6 +5,7 @@ Example::
 
     python train.py --env BAUVYaw-v0 --algo ppo --timesteps 300000 --seed 0 --out runs/bauv-ppo
     python train.py --env BAUVYaw-v0 --algo ppo --env-kwargs observation=output --out runs/bauv-ppo-output
+    python train.py --env BAUVYaw-v0 --algo recurrent-ppo --env-kwargs observation=output --out runs/bauv-rppo-output
     python train.py --env BAUVYaw-v0 --algo ppo --resume runs/bauv-ppo/checkpoints/step_200000.zip --out runs/bauv-ppo
     python train.py --env BAUVYaw-v0 --seeds 0-4 --out runs/bauv-seeds [--backend ray [--address auto]]
     python train.py --env BAUVYaw-v0 --sweep agents/sweeps/bauv-ppo.yml --out runs/bauv-sweep [--address auto]
@@ -22,8 +23,9 @@ Hyperparameters: ``agents/hyperparams/<algo>.yml`` (rl-baselines3-zoo layout, se
 installed), ``learning_curve.png``, ``final_evaluation.md`` (+ ``.json``). ``--resume PATH`` continues a run
 from a saved model up to a total of ``--timesteps`` env steps, with its evaluation history, best
 score and wall time. SIGINT/SIGTERM (Ctrl-C) finish the current rollout, save the model with its
-metadata and statistics, print the resume command and exit with 128 + the signal number. Output feedback uses frame
-stacking (see :mod:`agents.features`), not recurrent PPO.
+metadata and statistics, print the resume command and exit with 128 + the signal number. Output feedback: by
+default an MLP on a stack of 4 feature frames (:mod:`agents.features`); ``--algo recurrent-ppo`` (sb3-contrib's
+RecurrentPPO, the ``recurrent`` extra) trains an LSTM policy on one frame instead.
 
 Several seeds (``--seeds``, :mod:`agents.seeds`): one run per seed in ``OUT/seed-S/``, locally
 in sequence or as Ray Tune trials (``--backend ray``, :mod:`agents.raytune`), then
@@ -54,7 +56,7 @@ import agents
 import auv_envs
 from agents.features import FeatureMap, FeatureWrapper, default_feature_map
 from agents.hyperparams import algorithm_kwargs, load_hyperparams, normalize_kwargs
-from agents.loading import custom_objects, load_model, read_zip
+from agents.loading import custom_objects, default_policy, load_model, read_zip
 from agents.multirun import several_runs
 from agents.training import (
     Interrupt,
@@ -245,6 +247,15 @@ def save_learning_curve(out: Path, title: str) -> Path | None:
 
 
 # ---------------------------------------------------------------------- main
+def _contrib_version(algo: str) -> dict[str, str]:
+    """The sb3-contrib version for the metadata of an algorithm that comes from it."""
+    if algo not in agents.CONTRIB_ALGORITHMS:
+        return {}
+    import sb3_contrib
+
+    return {"sb3_contrib": sb3_contrib.__version__}
+
+
 def _resume_settings(args: argparse.Namespace, meta: dict[str, Any]) -> dict[str, Any]:
     """The resumed run's hyperparameters (its model was built with them); --hyperparams must agree."""
     saved = dict(meta.get("hyperparams") or {})
@@ -264,10 +275,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     if args.algo not in agents.ALGORITHMS:
-        parser.error(
-            f"unknown algorithm {args.algo!r}; valid: {sorted(agents.ALGORITHMS)} "
-            "(output feedback uses frame stacking, see agents/features.py)"
-        )
+        parser.error(f"unknown algorithm {args.algo!r}; valid: {sorted(agents.ALGORITHMS)}")
+    try:  # an optional package (sb3-contrib) missing: said before anything runs
+        agents.algorithm_class(args.algo)
+    except agents.MissingDependencyError as err:
+        parser.error(str(err))
     valid_envs = _valid_env_ids()
     if args.env not in valid_envs:
         parser.error(f"unknown environment {args.env!r}; valid: {valid_envs}")
@@ -320,6 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         probe = gym.make(args.env, **env_kwargs)
         n_stack = settings.get("frame_stack")
+        if n_stack is None and args.algo in agents.RECURRENT_ALGORITHMS:
+            n_stack = 1  # the LSTM is the memory: one feature frame (recorded as the feature map's n_stack)
         feature_map = (
             FeatureMap.from_dict(resume_meta["features"])
             if resume_meta is not None
@@ -382,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         try:
             model = algo_cls(
-                settings.get("policy", "MlpPolicy"),
+                settings.get("policy", default_policy(algo_cls)),
                 venv,
                 seed=args.seed,
                 verbose=args.verbose,
@@ -404,7 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "hyperparams": settings,
         "command": "python train.py " + " ".join(shlex.quote(a) for a in argv),
-        "versions": versions(),
+        "versions": dict(versions(), **_contrib_version(args.algo)),
     }
     record = RunRecord(history, float((resume_meta or {}).get("train_seconds", 0.0)))
     interrupt = Interrupt()

@@ -2,8 +2,9 @@
 
 ``agents.load(path)`` returns a :class:`agents.policy.LearnedPolicy`: ``predict``/``reset``
 with the baselines' batching and ``episode_start`` semantics, including the feature map
-(frame stack, error integral) and the normalization statistics that training used, so the
-evaluation script treats a trained agent exactly as a baseline.
+(frame stack, error integral), a recurrent agent's LSTM states (per row) and the
+normalization statistics that training used, so the evaluation script treats a trained
+agent exactly as a baseline.
 
 ## Saved format
 ``train.py`` writes every model as a pair (final model, best model, each checkpoint):
@@ -12,7 +13,7 @@ evaluation script treats a trained agent exactly as a baseline.
 * ``NAME.json``: the metadata (``"format": "auv-envs-agent/1"``):
 
   ==================  ==================================================================
-  ``algo``            ``"ppo"``, ``"sac"`` or ``"td3"`` (:data:`ALGORITHMS`)
+  ``algo``            ``"ppo"``, ``"sac"``, ``"td3"`` or ``"recurrent-ppo"`` (:data:`ALGORITHMS`)
   ``env_id``          the env the agent was trained in, e.g. ``"BAUVYaw-v0"``
   ``env_kwargs``      the training env's keyword arguments (JSON values)
   ``control_limit``   the training env's physical control for action 1 (rad)
@@ -52,11 +53,14 @@ from agents.policy import LearnedPolicy
 
 __all__ = [
     "ALGORITHMS",
+    "CONTRIB_ALGORITHMS",
     "FORMAT",
     "INTERFACE_KEYS",
     "FeatureMap",
     "FeatureWrapper",
     "LearnedPolicy",
+    "MissingDependencyError",
+    "RECURRENT_ALGORITHMS",
     "algorithm_class",
     "default_feature_map",
     "load",
@@ -71,17 +75,38 @@ FORMAT = "auv-envs-agent/1"
 #: Training env keywords an evaluation env must share (they change the observation or the
 #: decision interval); ``LearnedPolicy.env_kwargs`` lists them for the evaluation script.
 INTERFACE_KEYS = ("observation", "cycles_per_decision", "fin_frequency", "dt")
-#: Algorithms of train.py: name -> stable-baselines3 class name.
-ALGORITHMS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3"}
+#: Algorithms of train.py: name -> class name in stable-baselines3 (or sb3-contrib, :data:`CONTRIB_ALGORITHMS`).
+ALGORITHMS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3", "recurrent-ppo": "RecurrentPPO"}
+#: Algorithms of the optional sb3-contrib package (the ``recurrent`` extra of pyproject.toml).
+CONTRIB_ALGORITHMS = ("recurrent-ppo",)
+#: Algorithms whose network carries its own memory (an LSTM): train.py gives them one feature
+#: frame (``n_stack=1``) by default, and :class:`LearnedPolicy` keeps their LSTM states per row.
+RECURRENT_ALGORITHMS = ("recurrent-ppo",)
+
+
+class MissingDependencyError(ImportError, ValueError):
+    """An algorithm whose optional package is not installed (a ValueError too: train.py and the
+    evaluation report it as bad input, with the install command, instead of a traceback)."""
 
 
 def algorithm_class(algo: str) -> type:
-    """The stable-baselines3 class of ``algo`` (ValueError listing the valid names)."""
+    """The stable-baselines3 (or sb3-contrib) class of ``algo``.
+
+    ValueError listing the valid names for an unknown one; :class:`MissingDependencyError`
+    naming the install command when ``algo`` needs sb3-contrib and it is missing.
+    """
     if algo not in ALGORITHMS:
-        raise ValueError(
-            f"unknown algorithm {algo!r}; valid: {sorted(ALGORITHMS)} "
-            "(output feedback uses frame stacking with these, not recurrent PPO)"
-        )
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {sorted(ALGORITHMS)}")
+    if algo in CONTRIB_ALGORITHMS:
+        try:
+            import sb3_contrib
+        except ImportError:
+            raise MissingDependencyError(
+                f"algorithm {algo!r} ({ALGORITHMS[algo]}) needs the sb3-contrib package, which is not installed: "
+                "pip install -e '.[recurrent]' (or pip install 'sb3-contrib>=2.9')",
+                name="sb3_contrib",
+            ) from None
+        return getattr(sb3_contrib, ALGORITHMS[algo])
     import stable_baselines3
 
     return getattr(stable_baselines3, ALGORITHMS[algo])

@@ -7,9 +7,10 @@ the last ``n_stack`` feature frames). The same vectorized code runs inside
 (a batch of rows, evaluation), so a reloaded agent sees bit for bit what it saw in training.
 
 Output feedback (``observation="output"``, chapters 5-6: only the heading is measured) is
-handled by *frame stacking* of these features, not by a recurrent policy: it needs no extra
-dependency (sb3-contrib), keeps the learned policy a plain MLP whose memory is an explicit,
-documented per-row state like the baselines' filters, and trains faster per step on 2 cores.
+handled by default by *frame stacking* of these features (``n_stack=4``): the policy stays a
+plain MLP whose memory is an explicit, documented per-row state like the baselines' filters.
+``train.py --algo recurrent-ppo`` (sb3-contrib's RecurrentPPO) uses one frame instead and
+lets an LSTM be the memory.
 
 Kinds (``FeatureMap.kind``):
 

@@ -6,7 +6,8 @@ and ``*.pth`` tensor files. ``BaseAlgorithm.load`` unpickles every ``:serialized
 not given as a ``custom_objects`` entry, so a tampered blob runs arbitrary code. Here:
 
 * every ``:serialized:`` field is rebuilt from the metadata JSON (:func:`custom_objects`):
-  the policy class from the algorithm's aliases (``"MlpPolicy"``), the spaces from the feature
+  the policy class from the algorithm's aliases (``"MlpPolicy"``, RecurrentPPO's ``"MlpLstmPolicy"``;
+  its LSTM sizes are ``policy_kwargs``), the spaces from the feature
   map and the env, ``policy_kwargs`` and the schedules from the recorded hyperparameters
   (parsed as data, :func:`agents.hyperparams.parse_expression`), the training-loop state
   (last observations, episode buffers) as ``None`` (SB3 rebuilds it); a serialized field this
@@ -14,7 +15,8 @@ not given as a ``custom_objects`` entry, so a tampered blob runs arbitrary code.
 * every ``.pth`` member is read with ``torch.load(weights_only=True)`` (tensors and plain
   containers only) before SB3 sees it, and SB3 is handed the same bytes, already checked;
 * fields that SB3 never saves (``env``, ``policy``, ...) are refused, the zip's algorithm
-  must be the metadata's, and the weights must fit the network the metadata describes.
+  must be the metadata's (a RecurrentPPO zip has PPO's fields: its LSTM weights tell them apart),
+  and the weights must fit the network the metadata describes.
 
 :func:`validate_metadata` refuses inconsistent metadata with a message naming the field.
 """
@@ -37,7 +39,7 @@ from agents.hyperparams import algorithm_kwargs
 from agents.policy import check_normalization
 from auv_envs.settings import SettingError, check_choice, check_int, check_real
 
-__all__ = ["ZipContents", "custom_objects", "load_model", "read_zip", "validate_metadata"]
+__all__ = ["ZipContents", "custom_objects", "default_policy", "load_model", "read_zip", "validate_metadata"]
 
 #: Training-loop state SB3 rebuilds when it is ``None`` (observations, episode buffers, buffer classes).
 REBUILT_AS_NONE = (
@@ -63,15 +65,25 @@ NEVER_SAVED = (
     "critic",
     "actor_target",
     "critic_target",
+    "_last_lstm_states",
 )
 #: Fields of ``data`` that only the algorithm's own models have (the zip's algorithm check).
 ALGORITHM_FIELDS = {
     "ppo": ("n_epochs", "clip_range", "gae_lambda"),
     "sac": ("target_entropy", "ent_coef", "tau"),
     "td3": ("policy_delay", "target_policy_noise", "target_noise_clip"),
+    "recurrent-ppo": ("n_epochs", "clip_range", "gae_lambda"),
 }
+#: Algorithms whose network has an LSTM: their ``policy.pth`` holds ``lstm_actor.*`` weights, which
+#: tells a RecurrentPPO zip from a PPO one (``data`` has the same fields).
+RECURRENT = ("recurrent-ppo",)
 _REQUIRED_FIELDS = ("policy_class", "observation_space", "action_space", "num_timesteps")
 _MAX_ZIP_BYTES = 1 << 30  # a policy of this project is well under 1 MB; refuse absurd files up front
+
+
+def default_policy(algo_cls: type) -> str:
+    """The policy alias train.py uses when the hyperparameters name none (``MlpLstmPolicy`` for RecurrentPPO)."""
+    return "MlpLstmPolicy" if "MlpLstmPolicy" in getattr(algo_cls, "policy_aliases", {}) else "MlpPolicy"
 
 
 def _refuse(source: Any, message: str) -> ValueError:
@@ -205,10 +217,13 @@ def custom_objects(
     if tampered:
         raise _refuse(source, f"the zip's data has field(s) {tampered} that stable-baselines3 never saves")
     absent = [k for k in ALGORITHM_FIELDS[algo] if k not in data]
-    if absent:
-        others = [a for a, keys in ALGORITHM_FIELDS.items() if all(k in data for k in keys)]
+    weights = contents.tensors["policy.pth"]
+    lstm = isinstance(weights, dict) and any(str(k).startswith("lstm_actor.") for k in weights)
+    others = [a for a, keys in ALGORITHM_FIELDS.items() if all(k in data for k in keys) and (a in RECURRENT) == lstm]
+    if absent or algo not in others:
         found = f"it looks like a {others[0]} model" if others else "it is no model of train.py's algorithms"
-        raise _refuse(source, f"algo {algo!r} of the metadata does not match the zip ({found}; it lacks {absent})")
+        why = f"it lacks {absent}" if absent else f"its weights {'have' if lstm else 'have no'} LSTM"
+        raise _refuse(source, f"algo {algo!r} of the metadata does not match the zip ({found}; {why})")
     if not isinstance(data["num_timesteps"], int) or data["num_timesteps"] != meta["num_timesteps"]:
         raise _refuse(
             source,
@@ -222,7 +237,7 @@ def custom_objects(
         kwargs = algorithm_kwargs(algo_cls, settings, act_dim)
     except (ValueError, TypeError) as err:
         raise _refuse(source, f"hyperparams: {err}") from None
-    policy_name = settings.get("policy", "MlpPolicy")
+    policy_name = settings.get("policy", default_policy(algo_cls))
     aliases = dict(getattr(algo_cls, "policy_aliases", {}))
     if not isinstance(policy_name, str) or policy_name not in aliases:
         raise _refuse(source, f"hyperparams.policy must be one of {sorted(aliases)}, got {policy_name!r}")

@@ -3,7 +3,10 @@
 The policy replays, per batch row, exactly what training put between the environment and
 the network: the :class:`agents.features.FeatureMap` (with its memory), then the frozen
 observation normalization of ``VecNormalize`` if training used it, then the network's
-deterministic action. If the evaluation env's physical control limit differs from the
+deterministic action. A recurrent agent (sb3-contrib's RecurrentPPO) also keeps its LSTM's
+hidden and cell states per row (``lstm_hidden``, ``lstm_cell``: ``(n, layers, size)``), zero
+at an episode start, as RecurrentPPO's own ``predict`` does (it multiplies the states by
+``1 - episode_start``). If the evaluation env's physical control limit differs from the
 training env's, the normalized action is rescaled so that the *physical* control is the one
 the network meant (``a_eval = a_train * limit_train / limit_eval``, then clipped).
 """
@@ -86,6 +89,10 @@ class LearnedPolicy(Policy):
             )
         self.model = model
         self.feature_map = feature_map
+        # (layers, 1, size) for a RecurrentPPO policy (sb3-contrib); None for the feed-forward ones
+        self._lstm_shape = getattr(getattr(model, "policy", None), "lstm_hidden_state_shape", None)
+        #: Whether the network is recurrent (its LSTM states are part of the per-row state).
+        self.recurrent = self._lstm_shape is not None
         self.label = label
         #: Set by :func:`agents.load`: the training env id and the keywords an evaluation env needs.
         self.env_id: str | None = getattr(getattr(self.env, "spec", None), "id", None)
@@ -108,7 +115,12 @@ class LearnedPolicy(Policy):
             self._clip_obs = float(normalization["clip_obs"])
 
     def initial_state(self, n: int) -> ControllerState:
-        return self.feature_map.initial_state(n)
+        state = self.feature_map.initial_state(n)
+        if self.recurrent:
+            layers, _, size = self._lstm_shape
+            state["lstm_hidden"] = np.zeros((n, layers, size), dtype=np.float32)
+            state["lstm_cell"] = np.zeros((n, layers, size), dtype=np.float32)
+        return state
 
     def network_input(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
         """The network's input for raw observations ``(n, obs_dim)`` (updates the feature memory)."""
@@ -119,7 +131,17 @@ class LearnedPolicy(Policy):
         return np.clip((features - self._mean) / self._std, -self._clip_obs, self._clip_obs)
 
     def act(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
-        actions, _ = self.model.predict(self.network_input(observation, state), deterministic=True)
+        features = self.network_input(observation, state)
+        if self.recurrent:
+            # SB3's layout is (layers, rows, size). The base class has already zeroed the states of
+            # the rows that start an episode, so no row starts here.
+            lstm = (state["lstm_hidden"].swapaxes(0, 1), state["lstm_cell"].swapaxes(0, 1))
+            starts = np.zeros(len(observation), dtype=bool)
+            actions, (hidden, cell) = self.model.predict(features, lstm, starts, deterministic=True)
+            state["lstm_hidden"][...] = np.asarray(hidden).swapaxes(0, 1)
+            state["lstm_cell"][...] = np.asarray(cell).swapaxes(0, 1)
+        else:
+            actions, _ = self.model.predict(features, deterministic=True)
         actions = np.asarray(actions, dtype=np.float64).reshape(len(observation), -1)
         # The env applies the clipped action; the memory records what the plant received.
         self.feature_map.record_action(actions, state)
