@@ -276,10 +276,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.algo not in agents.ALGORITHMS:
         parser.error(f"unknown algorithm {args.algo!r}; valid: {sorted(agents.ALGORITHMS)}")
-    try:  # an optional package (sb3-contrib) missing: said before anything runs
-        agents.algorithm_class(args.algo)
-    except agents.MissingDependencyError as err:
-        parser.error(str(err))
+    if args.algo in agents.CONTRIB_ALGORITHMS:  # its optional package (sb3-contrib) missing: said before anything runs
+        try:
+            agents.algorithm_class(args.algo)
+        except agents.MissingDependencyError as err:
+            parser.error(str(err))
     valid_envs = _valid_env_ids()
     if args.env not in valid_envs:
         parser.error(f"unknown environment {args.env!r}; valid: {valid_envs}")
