@@ -203,7 +203,7 @@ def test_parse_env_kwargs() -> None:
     ("argv", "message"),
     [
         (["--env", "Nope-v0"], "unknown environment 'Nope-v0'; valid: .*BAUVYaw-v0"),
-        (["--algo", "dqn"], r"unknown algorithm 'dqn'; valid: \['ppo', 'sac', 'td3'\]"),
+        (["--algo", "dqn"], r"unknown algorithm 'dqn'; valid: \['ppo', 'recurrent-ppo', 'sac', 'td3'\]"),
         (["--timesteps", "0"], "--timesteps must be >= 1"),
         (["--env-kwargs", "observation"], "key=value"),
         (["--env-kwargs", "wings=2"], r"unknown keyword\(s\) \['wings'\]; valid:"),
