@@ -11,10 +11,12 @@ of ``plant_uncertainty=0.5``, seeds 100-119 (the plants ``python -m baselines.ev
    thesis start with the adaptation gain near its stability bound (``gain_fraction`` 0.9), and
    ``theta(0) = theta*`` of the TRUE plant (the controller designed on an env whose nominal
    model is the true plant), with the thesis's adaptation and with adaptation off;
-3. the lost minimum-phase episodes of the thesis setting: when and why they end, the bias
+3. whether ONE initial estimate can do: each minimum-phase plant's theta*_true as the start
+   (thesis gains) on every minimum-phase plant of the case; the best such start;
+4. the lost minimum-phase episodes of the thesis setting: when and why they end, the bias
    saturation before, how far the estimates moved and how far they would have to move.
 
-Run: ``PYTHONPATH=. python benchmarks/mrac_uncertainty_study.py`` (about 2 min on one core).
+Run: ``PYTHONPATH=. python benchmarks/mrac_uncertainty_study.py`` (about 5 min on one core).
 """
 
 from __future__ import annotations
@@ -136,6 +138,24 @@ def matching_demand(case: str, plant: Any) -> float:
     return peak
 
 
+def best_common_start(case: str, plants: dict[int, Any], mp: list[int]) -> str:
+    """The ideal parameters of which minimum-phase plant, used as theta(0) with the thesis gains on
+    every minimum-phase plant, complete the most; ``"k/n (theta* of seed j; lost ...)"``."""
+    name = CASES[case]
+    observation = "output" if name == "mrac-output" else "state"
+    best: tuple[int, int, list[int]] = (-1, -1, [])
+    for j in mp:
+        policy = baselines.make(name, make_env(case, observation, parameters=plants[j].params))
+        lost = [
+            i
+            for i in mp
+            if rollout(make_env(case, observation, plant_uncertainty=UNCERTAINTY), policy, seed=i).status != "ok"
+        ]
+        if len(mp) - len(lost) > best[0]:
+            best = (len(mp) - len(lost), j, lost)
+    return f"{best[0]}/{len(mp)} (theta*_true of seed {best[1]}; lost {', '.join(map(str, best[2])) or '-'})"
+
+
 def fraction(runs: dict[int, Episode], seeds: list[int]) -> str:
     return f"{sum(runs[s].status == 'ok' for s in seeds)}/{len(seeds)}"
 
@@ -154,6 +174,7 @@ def main() -> None:
     print("| case | controller | min. phase | none | sigma | projection | RMS sigma/none | RMS projection/none |")
     print("|---|---|---|---|---|---|---|---|")
     starts: dict[str, dict[str, str]] = {}
+    common: dict[str, str] = {}
     for case, name in CASES.items():
         thesis = dict(get_scenario(case).design)
         plants = {seed: true_plant(case, seed) for seed in SEEDS}
@@ -193,6 +214,7 @@ def main() -> None:
         else:
             row["lost (true, fixed)"] = ", ".join(str(s) for s in lost) or "-"
         starts[case] = row
+        common[case] = best_common_start(case, plants, mp)
         for s in mp:
             e = runs["none"][s]
             if e.status != "ok":
@@ -208,6 +230,9 @@ def main() -> None:
     print("|---" * (len(keys) + 1) + "|")
     for case, row in starts.items():
         print(f"| {case} | " + " | ".join(row[k] for k in keys) + " |")
+    print("\nOne start for all minimum-phase plants (thesis gains), the best of their theta*_true:")
+    for case, text in common.items():
+        print(f"* {case}: {text}")
     print("\nLost minimum-phase episodes, thesis setting, modification none:")
     print(
         "| case | seed | k_p / nominal | open-loop pole | end [s] | bound | first saturation [s] "
