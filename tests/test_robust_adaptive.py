@@ -114,3 +114,51 @@ def test_bad_modification_keywords_name_the_field() -> None:
         baselines.make("mrac-state", env, leakage_time=0.0)
     with pytest.raises(SettingError, match="parameter_bound"):
         baselines.make("indirect-adaptive", make_env("ch6-A1", "output"), parameter_bound=1.0)
+
+
+def low_gain_plant() -> object:
+    """The true plant of ch4-A1 under plant_uncertainty=0.5, seed 106: minimum phase, open-loop
+    unstable, high-frequency gain about 0.31 of the nominal one (docs/baselines.md)."""
+    env = make_env("ch4-A1", "state", plant_uncertainty=0.5)
+    env.reset(seed=106)
+    return env.unwrapped.true_model
+
+
+def test_the_gradient_law_barely_moves_before_a_low_gain_plant_is_lost() -> None:
+    # The diagnosis of the lost +-50 % plants: the episode ends at the heading-error bound within
+    # seconds while theta moved by a fraction of a percent, far less than the way to theta*_true.
+    plant = low_gain_plant()
+    sd = plant.sampled_data()
+    assert sd.is_minimum_phase and np.max(np.abs(sd.poles)) > 1.0
+    env = make_env("ch4-A1", "state", plant_uncertainty=0.5)
+    policy = baselines.make("mrac-state", env, record_history=True, **get_scenario("ch4-A1").design)
+    trace = rollout(env, policy, seed=106)
+    assert env.unwrapped.true_model.params == plant.params
+    assert trace.status == "terminated" and trace.t[-1] < 10.0
+    assert abs(trace.signal("error")[-1]) > env.unwrapped.config.max_heading_error
+    theta = policy.history["theta"][:, 0]
+    ideal = baselines.make("mrac-state", make_env("ch4-A1", "state", parameters=plant.params)).theta_star
+    moved = np.linalg.norm(theta[-1] - theta[0]) / np.linalg.norm(theta[0])
+    needed = np.linalg.norm(ideal - theta[0]) / np.linalg.norm(theta[0])
+    assert moved < 0.01 < 1.0 < needed
+
+
+def test_the_true_plants_matching_controller_needs_more_bias_than_the_fins_give() -> None:
+    # A bound no update law can beat: theta = theta*_true (the controller designed on an env whose
+    # nominal model is the true plant) makes psi(k+1) = r(k) exactly in the unconstrained linear
+    # loop (4.6), (4.18), but only with several times max_bias; with the fins' limit and no
+    # adaptation the episode is lost.
+    plant = low_gain_plant()
+    env = make_env("ch4-A1", "state", parameters=plant.params)
+    ideal = baselines.make("mrac-state", env, gain_fraction=1e-12, rho_gain=1e-12)
+    trace = rollout(env, ideal, seed=0)
+    assert trace.status == "terminated"
+    sd = plant.sampled_data()
+    x = np.zeros(3)
+    psi, beta = [], []
+    for r in trace.signals["command"][:-1]:
+        beta.append(float(ideal.theta_star @ np.array([*x, r, 1.0])))
+        x = sd.Ad @ x + sd.Bd * beta[-1] + sd.du
+        psi.append(x[2])
+    np.testing.assert_allclose(psi, trace.signals["command"][:-1], atol=1e-9)
+    assert np.max(np.abs(beta)) > 4 * env.unwrapped.max_bias
