@@ -6,9 +6,10 @@
 1. Evaluates, with paired plants (seeds 100..100+episodes-1, +-50 % BAUV / +-25 % REMUS plant
    uncertainty), every classical baseline once per plant and every committed seed of every agent
    family in ``--models`` (files ``FAMILY-seedS.zip`` with their ``.json``) with
-   ``python -m baselines.evaluate``. Each evaluation writes its own folder under ``--out`` as it
-   goes; a folder with ``runs.csv`` is kept, one with only ``runs.jsonl`` (interrupted) is resumed,
-   so rerunning the command continues where it stopped.
+   ``python -m baselines.evaluate`` (the baselines once per plant, each seed on its own with
+   ``--controller none``). Each evaluation writes its own folder under ``--out`` as it goes; a
+   folder with ``runs.csv`` is kept, one with only ``runs.jsonl`` (interrupted) is resumed, so
+   rerunning the command continues where it stopped.
 2. Reports with ``python -m agents.report`` (IQM of the normalized score with 95 % stratified-bootstrap
    intervals, probability of improvement, performance profiles in docs/figures/), the seeds of a
    family pooled, plus one IQM per seed (the seed-to-seed spread).
@@ -155,7 +156,7 @@ def overall(text: str) -> str:
     """The pooled IQM cell of a report's ``**all**`` row."""
     for line in text.splitlines():
         if line.startswith("| **all**"):
-            return line.split("|")[3].strip()
+            return line.split("|")[4].strip()
     return "-"
 
 
@@ -177,25 +178,27 @@ def main(argv: list[str] | None = None) -> int:
     args.figures.mkdir(parents=True, exist_ok=True)
     for plant in PLANTS.values():
         evaluate(args.out / f"{plant.name}-baselines", plant, args.episodes, plant.controllers, [])
-    for family, zips in found.items():
+    for family, zips in found.items():  # one folder per seed: a seed added later is evaluated alone
         plant = PLANTS["dive" if family.startswith("dive") else "bauv"]
-        evaluate(args.out / family, plant, args.episodes, None, zips)
+        for zip_path in zips:
+            evaluate(args.out / zip_path.stem, plant, args.episodes, None, [zip_path])
 
     sections = []
     for goal in GOALS:
         present = [f for f in goal.families if f in found]
         if not present:
             continue
-        folders = [args.out / f"{goal.plant}-baselines", *(args.out / f for f in present)]
+        folders = [args.out / f"{goal.plant}-baselines", *(args.out / z.stem for f in present for z in found[f])]
         sections.append(f"**{goal.title}**\n")
         per_seed = ["| agent | training seed | IQM [95 % CI] over the cases |", "|---|---|---|"]
         for i, family in enumerate(present):
             figure = args.figures / (goal.figure if i == 0 else goal.figure.replace(".png", f"_{family}.png"))
-            pooled = report(goal, folders, f"agent:{family}-seed*", args.out / f"{family}.md", figure)
+            pooled = report(goal, folders, f"agent:{family}-seed*", args.out / f"{family}-pooled.md", figure)
             sections.append(f"`{family}`, {len(found[family])} seeds pooled:\n\n{pooled}")
             sections.append(f"![performance profile, {family}]({args.figures.name}/{figure.name})\n")
             for zip_path in found[family]:
-                seed_text = report(goal, folders, f"agent:{zip_path.stem}", args.out / f"{zip_path.stem}.md", None)
+                seed_md = args.out / f"{zip_path.stem}-report.md"
+                seed_text = report(goal, folders, f"agent:{zip_path.stem}", seed_md, None)
                 per_seed.append(f"| {family} | {zip_path.stem.rsplit('seed', 1)[1]} | {overall(seed_text)} |")
         sections.append("Each training seed on its own (the seed-to-seed spread):\n\n" + "\n".join(per_seed) + "\n")
     command = "python benchmarks/rl_statistics.py" + ("" if args.episodes == 20 else f" --episodes {args.episodes}")
