@@ -375,7 +375,8 @@ def markdown(
     refs = {s: reference(runs, s, baselines, plant.metric) for s in plant.scenarios}
     unit, scale = ("deg", 1 / DEG) if plant.metric == "rms" else ("s", 1.0)
     what = "RMS error" if plant.metric == "rms" else "settling time"
-    lines = [f"#### {plant.name}: IQM normalized score ({what}) [95 % CI] completed/runs", ""]
+    done = "completed" if plant.metric == "rms" else "settled"
+    lines = [f"#### {plant.name}: IQM normalized score ({what}) [95 % CI] {done}/runs", ""]
     lines += [
         f"Reference at level 0 (best baseline, mean {what}): "
         + "; ".join(f"{s} {display_name(runs, b, s)} ({v * scale:.3g} {unit})" for s, (v, b) in refs.items()),
@@ -414,6 +415,7 @@ def figure(
         for j, axis in enumerate(axes):
             top, bottom = grid[2 * i, j], grid[2 * i + 1, j]
             texts = axis.level_texts()
+            shown: list[float] = []  # the plotted RMS points of this panel (for the axis scale)
             for k, c in enumerate(controllers):
                 xs, rms, done = [], [], []
                 for x, lv in enumerate(texts):
@@ -423,6 +425,7 @@ def figure(
                     v = metric_values(mine, "rms")
                     xs.append(x + 0.03 * (k - len(controllers) / 2))
                     rms.append(interval(v[np.isfinite(v)], reps=reps))
+                    shown += [x for x in rms[-1] if np.isfinite(x) and x > 0]
                     done.append(interval(np.isfinite(v).astype(float), np.mean, reps=reps))
                 if not xs:
                     continue
@@ -444,7 +447,8 @@ def figure(
             for ax in (top, bottom):
                 ax.set_xticks(range(len(texts)), [level_label(axis.name, t) for t in texts])
                 ax.grid(alpha=0.3)
-            top.set_yscale("log")
+            if shown and max(shown) > 10 * min(shown):  # errors spanning decades (the BAUV's): a log axis
+                top.set_yscale("log")
             top.set_title(f"{s}: {title}", fontsize=9)
             top.set_ylabel(f"IQM RMS error [{out_unit}]", fontsize=8)
             bottom.set_ylabel("completion rate", fontsize=8)

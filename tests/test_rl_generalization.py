@@ -195,3 +195,26 @@ def test_stages_run_skip_resume_and_collect(tmp_path):
     for r, raw in zip(runs, again["runs"], strict=True):
         assert r.ok == (raw["status"] == "ok")
         assert (r.rms == raw["metrics"]["rms_error"]) if r.ok else math.isnan(r.rms)
+
+
+def test_collect_pools_agents_by_model_path_even_with_equal_file_names(tmp_path):
+    # train.py --seeds writes OUT/seed-S/best_model.zip: the evaluation labels them agent:best_model, #1, ...
+    rows, runs = [], []
+    targets = {"s/seed-0/best_model.zip": "ppo-state", "o/seed-0/best_model.zip": "ppo-output"}
+    for i, (label, target) in enumerate(zip(["agent:best_model", "agent:best_model#1"], targets, strict=True)):
+        sweep = {"axis": "measurement_delay", "level": 1, "level_text": "1", "controller": label}
+        rows.append({"controller": f"{label}@measurement_delay=1", "kind": "agent", "target": target, "sweep": sweep})
+        for seed in (100, 101):
+            status = "ok" if seed == 100 else "terminated"
+            metrics = {"rms_error": 0.01 * (i + 1), "settling_time": None}
+            runs.append({"controller": f"{label}@measurement_delay=1", "scenario": "ch4-A1", "seed": seed,
+                         "status": status, "metrics": metrics})  # fmt: skip
+    (tmp_path / "results.json").write_text(json.dumps({"rows": rows, "runs": runs}))
+    got = gen.collect(tmp_path / "results.json", targets)
+    assert [(r.controller, r.member, r.seed, r.ok) for r in got] == [
+        ("ppo-state", "agent:best_model", 100, True),
+        ("ppo-state", "agent:best_model", 101, False),
+        ("ppo-output", "agent:best_model#1", 100, True),
+        ("ppo-output", "agent:best_model#1", 101, False),
+    ]
+    assert got[2].rms == 0.02 and math.isnan(got[1].rms) and math.isnan(got[0].settling)
