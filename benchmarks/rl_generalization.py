@@ -183,8 +183,16 @@ def run_stage(args: list[str], out: Path, jobs: int | None, run: Callable[..., i
     else:
         status, kind = run([*args, *execution], stdout=lambda _line: None), "ran"
     if status != 0:
-        raise RuntimeError(f"python -m baselines.evaluate {' '.join(args)} exited with status {status}")
+        raise StageError(status, f"python -m baselines.evaluate {' '.join(args)} exited with status {status}")
     return kind
+
+
+class StageError(RuntimeError):
+    """An evaluation of the study that did not finish (``status``: its exit status; 130 after Ctrl-C)."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
 
 
 def _strip_execution(arguments: list[str]) -> list[str]:
@@ -538,6 +546,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 kind = run_stage(stage, out, args.jobs)
             except ValueError as err:
                 parser.error(str(err))
+            except StageError as err:  # the finished episodes are in the journal: the same command resumes
+                print(f"{err}; give the same command again to continue", file=sys.stderr)
+                return err.status
             print(f"{plant.name}/{name}: {kind} in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
             runs += collect(out / "results.json", owner)
         names = [POOL_NAMES[d] for d in plant.pools if pools[d]]

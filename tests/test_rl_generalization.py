@@ -218,3 +218,18 @@ def test_collect_pools_agents_by_model_path_even_with_equal_file_names(tmp_path)
         ("ppo-output", "agent:best_model#1", 101, False),
     ]
     assert got[2].rms == 0.02 and math.isnan(got[1].rms) and math.isnan(got[0].settling)
+
+
+def test_a_failed_or_interrupted_stage_reports_its_status(tmp_path):
+    plant = gen.Plant("t", ("ch4-A1",), "heading-pd", 0.5, "rms", (), ())
+    args = gen.stage_arguments(plant, [], None, 1, 100, tmp_path / "nominal")
+    calls = []
+
+    def interrupted(argv, stdout):
+        calls.append(argv)
+        return 130
+
+    with pytest.raises(gen.StageError, match="status 130") as info:
+        gen.run_stage(args, tmp_path / "nominal", jobs=2, run=interrupted)
+    assert info.value.status == 130
+    assert calls == [[*args, "--quiet", "--jobs", "2"]]
