@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 from auv_envs.settings import SettingError
-from auv_envs.tasks.sensors import BLOCK, FloatSensor, RowSensor, check_field_map, sensor_spec
+from auv_envs.tasks.sensors import (
+    BLOCK,
+    MAX_ABS_NORMAL,
+    FloatSensor,
+    RowSensor,
+    check_field_map,
+    episode_keys,
+    sensor_spec,
+    standard_normal_pairs,
+)
 
 FIELDS = ("a", "b", "c")
 BOUNDS = dict.fromkeys(FIELDS, 1.0)
@@ -29,7 +38,8 @@ def test_rows_equal_float_rows_bit_for_bit(delay: int) -> None:
     values = signals(steps, n)
     u = np.random.default_rng(1).random((n, s.draws))
     rows = RowSensor(s, n)
-    rows.start(np.arange(n), u, values[0])
+    rows.prepare(np.arange(n), u)
+    rows.start(np.arange(n), values[0])
     singles = [FloatSensor(s) for _ in range(n)]
     first = [f.start(u[i], tuple(values[0, :, i].tolist())) for i, f in enumerate(singles)]
     assert np.array_equal(rows.observed(), np.array(first).T)
@@ -87,17 +97,53 @@ def test_bad_settings_name_the_field(noise, delay, match) -> None:
 
 
 def test_counter_based_normals_are_standard_normal() -> None:
-    """Kolmogorov-Smirnov against N(0, 1) and the lag-1 correlation along the counter, each at a
+    """Kolmogorov-Smirnov against N(0, 1) of the cos and the sin parts and of both, their
+    correlation, the lag-1 correlation along the counter and across episodes, each at a
     false-alarm rate of 1e-4 (a fixed seed: deterministic)."""
     from scipy import stats
 
-    from auv_envs.tasks.sensors import episode_keys, standard_normals
-
     keys = episode_keys(np.random.default_rng(5).random(64))
-    z = standard_normals(keys[None, :], np.arange(2000, dtype=np.uint64)[:, None])  # (counter, episode)
-    assert stats.kstest(z.ravel(), "norm").pvalue > 1e-4
-    rho = np.corrcoef(z[:-1].ravel(), z[1:].ravel())[0, 1]
-    assert abs(rho) < stats.norm.ppf(1 - 0.5e-4) / np.sqrt(z[1:].size)
-    across = np.corrcoef(z[:, :-1].ravel(), z[:, 1:].ravel())[0, 1]  # neighbouring episodes
-    assert abs(across) < stats.norm.ppf(1 - 0.5e-4) / np.sqrt(z[:, 1:].size)
-    assert np.array_equal(standard_normals(keys[3], np.arange(10, dtype=np.uint64)), z[:10, 3])
+    pairs = standard_normal_pairs(keys[None, :], np.arange(1000, dtype=np.uint64)[:, None])  # (counter, episode, 2)
+    assert pairs.dtype == np.float32 and pairs.shape == (1000, 64, 2)
+    z = pairs.astype(float)
+    for part in (z[..., 0], z[..., 1], z):
+        assert stats.kstest(part.ravel(), "norm").pvalue > 1e-4
+    bound = stats.norm.ppf(1 - 0.5e-4)
+    assert abs(np.corrcoef(z[..., 0].ravel(), z[..., 1].ravel())[0, 1]) < bound / np.sqrt(z[..., 0].size)
+    seq = z.transpose(1, 0, 2).reshape(64, 2000).T  # (normal number, episode): cos, sin, cos, ...
+    rho = np.corrcoef(seq[:-1].ravel(), seq[1:].ravel())[0, 1]
+    assert abs(rho) < bound / np.sqrt(seq[1:].size)
+    across = np.corrcoef(seq[:, :-1].ravel(), seq[:, 1:].ravel())[0, 1]  # neighbouring episodes
+    assert abs(across) < bound / np.sqrt(seq[:, 1:].size)
+    # one episode's numbers alone are the same numbers (a pure function of key and counter)
+    assert np.array_equal(standard_normal_pairs(keys[3], np.arange(10, dtype=np.uint64)), pairs[:10, 3])
+
+
+def test_every_normal_is_within_max_abs_normal() -> None:
+    """All 2^23 radii (every mantissa of 2 - A) and all 2^23 angles, as the generator computes them:
+    the largest radius is MAX_ABS_NORMAL (at 2 - A = 2^-23), |cos|, |sin| <= 1, and no radius is
+    NaN (2 - A > 0)."""
+    unit = (np.arange(2**23, dtype=np.uint32) | np.uint32(0x3F800000)).view(np.float32)  # [1, 2)
+    rho = np.sqrt(np.float32(-2.0) * np.log(np.float32(2.0) - unit))
+    assert np.isfinite(rho).all() and float(rho.max()) == MAX_ABS_NORMAL == float(rho[-1])
+    assert MAX_ABS_NORMAL == pytest.approx(np.sqrt(46 * np.log(2.0)), rel=1e-6)
+    theta = unit * np.float32(2.0 * np.pi)
+    assert np.abs(np.cos(theta)).max() <= 1.0 and np.abs(np.sin(theta)).max() <= 1.0
+    s = spec({"a": 0.3}, {"a": 0.2})
+    assert s.max_error()[0] >= 0.2 + np.float32(0.3) * MAX_ABS_NORMAL and s.max_error()[1:] == (0.0, 0.0)
+
+
+def test_pairs_fill_the_noisy_fields_in_order() -> None:
+    """Step k, noisy field j: the cos (j even) or sin (j odd) part of hash k P + j // 2, scaled
+    by float32(std), added to value + bias (three noisy fields: P = 2, one sine unused)."""
+    s = spec({"a": 0.1, "b": 0.2, "c": 0.3}, {"b": 0.5})
+    u = np.array([0.3, 0.7])
+    f = FloatSensor(s)
+    values = signals(40, 1)[:, :, 0]
+    got = [f.start(u, tuple(values[0]))] + [f.measure(tuple(values[k]), k) for k in range(1, 41)]
+    key = episode_keys(u[-1:])
+    pairs = standard_normal_pairs(key, np.arange(2 * 41, dtype=np.uint64)).reshape(41, 4)
+    std = np.float32([0.1, 0.2, 0.3])
+    bias = np.array([0.0, -0.5 + 1.0 * 0.3, 0.0])
+    want = (values + bias) + (pairs[:, :3] * std).astype(float)
+    assert np.array_equal(np.array(got), want)

@@ -190,6 +190,7 @@ class BAUVYawEnv(TaskEnv):
         self._bias = 0.0  # the bias applied over the previous interval (bias_rate_limit)
         self._command, self._limited = 0.0, False  # the commanded bias and the limit's flag
         self._measured_high = task.observation_space.high[: len(task.sensor.fields)].tolist()
+        self._check_measured = not task.sensor_inside_bounds  # else only terminating steps need it
         self.true_model: BAUVYawModel = task.fixed_true_model
         self._start_episode(None if isinstance(task.command, RandomCommand) else task.command)
 
@@ -273,9 +274,10 @@ class BAUVYawEnv(TaskEnv):
             measured = sensor.measure(x if self.observation_mode == "state" else x[2:], k)
         _, _, _, _, command, reference = self._row.state
         obs = np.array((*measured, command, reference), dtype=np.float32)
-        # Noise may leave the bounds only in theory (std <= 0.2 rad against a margin of pi); a
-        # terminating step may anyway: the check keeps every observation in the space.
-        if terminated or any(abs(m) > h for m, h in zip(measured, self._measured_high, strict=True)):
+        # A terminating step may leave the bounds; the sensor's error cannot (task.sensor_inside_bounds).
+        if terminated or (
+            self._check_measured and any(abs(m) > h for m, h in zip(measured, self._measured_high, strict=True))
+        ):
             return clip_observation(obs, self.observation_space.high)
         return obs
 

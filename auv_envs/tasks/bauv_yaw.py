@@ -94,6 +94,10 @@ __all__ = [
 
 MAX_SWAY_SPEED = 5.0  # m/s
 MAX_YAW_RATE = 5.0  # rad/s
+#: How far the observation bounds of the measured fields lie beyond what a running episode can
+#: reach (|v|, |r| <= the envelope, |psi| <= command bound + max_heading_error): the room for the
+#: terminating step and for the sensor stage's error.
+OBSERVATION_MARGIN = {"v": MAX_SWAY_SPEED, "r": MAX_YAW_RATE, "psi": math.pi}
 SATURATION_THRESHOLD = 1.0 - 1e-6  # |action| at or above this: the bias is at max_bias
 #: Which ``info`` keys hold the controlled output, its reference, the error, the physical control
 #: [rad] and its saturation flag: read by the generic rollout and metrics code.
@@ -168,6 +172,14 @@ class BAUVYawTask:
             config.measurement_delay,
         )  # fmt: skip
         self.sensor_draws = self.sensor.draws if self.sensor.active else 0
+        #: True if no measurement of a running episode can leave the observation bounds: the
+        #: sensor's largest error (bias bound + largest noise) is inside every measured field's
+        #: margin (float32 rounding of the bounds included). Then only a terminating step, whose
+        #: observation is clipped anyway, needs the bounds check.
+        self.sensor_inside_bounds = all(
+            e < OBSERVATION_MARGIN[f] - 2.0**-20 * float(h)
+            for f, e, h in zip(self.sensor.fields, self.sensor.max_error(), high, strict=False)
+        )
         #: The largest change of the applied bias per decision interval [rad] (None: no limit).
         self.bias_step_limit = config.bias_rate_limit
 
@@ -184,9 +196,9 @@ class BAUVYawTask:
             command_bound = float(np.max(np.abs(command.sequence(self.n_steps, self.T))))
         command_bound = max(command_bound, 1e-3)
         bounds = {
-            "v": 2.0 * MAX_SWAY_SPEED,
-            "r": 2.0 * MAX_YAW_RATE,
-            "psi": command_bound + self.max_heading_error + math.pi,
+            "v": MAX_SWAY_SPEED + OBSERVATION_MARGIN["v"],
+            "r": MAX_YAW_RATE + OBSERVATION_MARGIN["r"],
+            "psi": command_bound + self.max_heading_error + OBSERVATION_MARGIN["psi"],
             "psi_cmd": command_bound,
             "psi_ref": command_bound,
         }

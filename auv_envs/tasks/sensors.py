@@ -9,21 +9,42 @@ measured fields pass through the stage; the plant's true state stays the task's.
 
 Randomness comes from the episode's uniform draws, so a reset with a seed reproduces the noisy
 episode bit for bit and row ``i`` of a vector env equals the single env with the same seed: one
-uniform per biased field (the bias), then one uniform that keys the episode's noise (if any field
-is noisy). Noise number ``c = k * (noisy fields) + j`` of an episode (step ``k``, ``j``-th noisy
-field) is a counter-based draw, :func:`standard_normals` of the key and ``c`` (SplitMix64-style
-hashing, Box-Muller in float32). With every field at 0 and ``d = 0`` the stage is off
-(:attr:`SensorSpec.active` is False): no draws, no work.
+uniform per biased field (the bias), then one uniform ``u`` that keys the episode's noise (if any
+field is noisy). With every field at 0 and ``d = 0`` the stage is off (:attr:`SensorSpec.active`
+is False): no draws, no work.
+
+The noise generator (counter-based: a pure function of the episode's key and a counter, so
+nothing per row to create at a reset and no stream to keep in step):
+
+* key ``K = fmix64(floor(u 2^53))``, with ``fmix64`` MurmurHash3's 64-bit finalizer;
+* at step ``k`` the ``c`` noisy fields take ``P = ceil(c / 2)`` hashes
+  ``h_q = fmix64(K + (k P + q) G)``, ``q = 0 .. P-1`` (``G`` the 64-bit golden ratio, wrapping
+  arithmetic: the SplitMix64 sequence of the key);
+* each hash gives two standard normals by Box-Muller in float32: its high and low 32-bit halves
+  ``a``, ``b`` become ``A = 1 + (a >> 9) 2^-23`` and ``B = 1 + (b >> 9) 2^-23`` in [1, 2) (23
+  random mantissa bits, set by bit operations), ``rho = sqrt(-2 ln(2 - A))``, ``theta = 2 pi B``;
+  noisy field ``2q`` gets ``rho cos(theta)``, field ``2q + 1`` gets ``rho sin(theta)`` (with odd
+  ``c`` the last sine is unused). ``2 - A`` is in (0, 1], so ``|z| <= sqrt(46 ln 2) = 5.65``
+  (:data:`MAX_ABS_NORMAL`; beyond it once in 6e7 draws of a true normal);
+* measurement ``value + bias + float32(std) * z`` (the product in float32, the sums in float64).
+
+The float32 functions (``log``, ``cos``, ``sin``) are NumPy's vectorized loops on contiguous
+arrays in every path, whose results do not depend on an element's position; the rest is exact
+integer arithmetic or correctly rounded, so every path gets the same numbers.
 
 :class:`FloatSensor` is the stage for one row on Python floats (the single env: a NumPy call
-costs more than the whole expression), :class:`RowSensor` for ``(n,)`` arrays of rows (the vector
-env); both evaluate ``value + bias + std * z`` in the same order, so they agree bit for bit.
+costs more than the whole expression; it computes the noise of a block of steps at once),
+:class:`RowSensor` for ``(n,)`` arrays of rows (the vector env: one step of every row at once,
+and the first measurement of the next episodes when they are drawn ahead); both evaluate the same
+sums in the same order, so they agree bit for bit.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from operator import add
 from typing import Any
 
 import numpy as np
@@ -32,6 +53,8 @@ from auv_envs.settings import SettingError, check_int, check_real
 
 __all__ = [
     "BLOCK",
+    "FIRST_BLOCK",
+    "MAX_ABS_NORMAL",
     "MAX_DELAY",
     "FloatSensor",
     "RowSensor",
@@ -39,11 +62,12 @@ __all__ = [
     "check_field_map",
     "episode_keys",
     "sensor_spec",
-    "standard_normals",
+    "standard_normal_pairs",
 ]
 
-#: Steps of noise drawn at once per row (one generator call per block).
-#: Steps of noise the single env computes at once.
+#: Steps of noise the single env computes at once: FIRST_BLOCK at a reset (most random-action
+#: episodes are shorter; the cost of a block is mostly per call), then doubling up to BLOCK.
+FIRST_BLOCK = 32
 BLOCK = 256
 #: Largest measurement delay [decision intervals].
 MAX_DELAY = 1000
@@ -91,6 +115,11 @@ class SensorSpec:
         """Uniforms an episode takes: one per biased field, one noise seed if a field is noisy."""
         return len(self.biased) + (1 if self.noisy else 0)
 
+    def max_error(self) -> tuple[float, ...]:
+        """Per field, a bound on ``|measurement - value|``: the bias bound plus the largest noise
+        the generator can give (:data:`MAX_ABS_NORMAL` times the float32 std, rounding included)."""
+        return tuple(b + s * MAX_ABS_NORMAL * (1.0 + 2.0**-20) for s, b in zip(self.noise, self.bias, strict=True))
+
 
 def sensor_spec(fields: Sequence[str], noise: Mapping[str, float], bias: Mapping[str, float], delay: Any) -> SensorSpec:
     """The :class:`SensorSpec` of checked maps (:func:`check_field_map`) and a delay (checked here)."""
@@ -109,41 +138,44 @@ def _biases(spec: SensorSpec, u: np.ndarray) -> np.ndarray:
     return out
 
 
-# Counter-based Gaussian noise: normal number c of an episode is a pure function of the episode's
-# key and c (SplitMix64-style: the key plus c times the golden ratio, through MurmurHash3's
-# 64-bit finalizer; Box-Muller on the two 32-bit halves). Nothing per row to create at a reset
-# (the vector env resets many rows per step) and no stream to keep in step: the rows compute
-# their step's numbers in one vectorized pass, the single env a block of steps at once, with the
-# same NumPy elementwise operations (whose results do not depend on an element's position).
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+# ----------------------------------------------------------------------------- the generator
+_MASK64 = 2**64 - 1
+_GOLDEN_INT = 0x9E3779B97F4A7C15
+_GOLDEN = np.uint64(_GOLDEN_INT)
 _MIX1 = np.uint64(0xFF51AFD7ED558CCD)
 _MIX2 = np.uint64(0xC4CEB9FE1A85EC53)
 _S33 = np.uint64(33)
-_S40 = np.uint64(40)
-_LOW24 = np.uint64(0xFFFFFF)
-_HALF = np.float32(0.5)
-_UNIT = np.float32(2.0**-24)
-_ANGLE = np.float32(2.0 * np.pi * 2.0**-24)
+_S9 = np.uint32(9)
+_ONE_BITS = np.uint32(0x3F800000)  # float32 1.0: with 23 random mantissa bits, a number in [1, 2)
+# the 32-bit halves of a uint64 viewed as two uint32 (the low half first on little-endian machines)
+_LOW, _HIGH = (0, 1) if sys.byteorder == "little" else (1, 0)
+_TWO = np.float32(2.0)
 _MINUS_TWO = np.float32(-2.0)
+_TAU = np.float32(2.0 * np.pi)
+#: The largest ``|z|`` the generator gives: ``sqrt(-2 ln 2^-23)`` in float32 (``|cos|, |sin| <= 1``
+#: for all 2^23 angles, checked in the tests).
+MAX_ABS_NORMAL = float(np.sqrt(_MINUS_TWO * np.log(np.float32(2.0**-23))))
 
 
 def _mix(x: np.ndarray) -> np.ndarray:
     """MurmurHash3's 64-bit finalizer on a uint64 array (wrapping arithmetic), in place."""
-    x ^= x >> _S33
+    t = x >> _S33
+    x ^= t
     x *= _MIX1
-    x ^= x >> _S33
+    np.right_shift(x, _S33, out=t)
+    x ^= t
     x *= _MIX2
-    x ^= x >> _S33
+    np.right_shift(x, _S33, out=t)
+    x ^= t
     return x
 
 
 def _mix_int(x: int) -> int:
     """:func:`_mix` of one Python int (the same wrapping 64-bit arithmetic)."""
-    mask = 0xFFFFFFFFFFFFFFFF
     x ^= x >> 33
-    x = (x * 0xFF51AFD7ED558CCD) & mask
+    x = (x * 0xFF51AFD7ED558CCD) & _MASK64
     x ^= x >> 33
-    x = (x * 0xC4CEB9FE1A85EC53) & mask
+    x = (x * 0xC4CEB9FE1A85EC53) & _MASK64
     return x ^ (x >> 33)
 
 
@@ -152,74 +184,103 @@ def episode_keys(u: np.ndarray) -> np.ndarray:
     return _mix((np.asarray(u, dtype=float) * _SEED_SCALE).astype(np.uint64))
 
 
-def standard_normals(keys: np.ndarray, counters: np.ndarray) -> np.ndarray:
-    """Standard normal numbers ``N(key, counter)`` (float64) for broadcast uint64 ``keys`` and ``counters``.
+def _normal_pairs(x: np.ndarray) -> np.ndarray:
+    """The two standard normals (float32, shape ``x.shape + (2,)``: cos part, sin part) of each
+    hash input ``x = K + m G`` (a C-contiguous uint64 array, overwritten by its hash)."""
+    halves = _mix(x).view(np.uint32).reshape(*x.shape, 2)
+    np.right_shift(halves, _S9, out=halves)
+    np.bitwise_or(halves, _ONE_BITS, out=halves)
+    unit = halves.view(np.float32)  # A, B in [1, 2)
+    rho = np.subtract(_TWO, unit[..., _HIGH])  # 2 - A in (0, 1], exact; a contiguous array
+    np.log(rho, out=rho)
+    np.multiply(rho, _MINUS_TWO, out=rho)
+    np.sqrt(rho, out=rho)
+    theta = np.multiply(unit[..., _LOW], _TAU)
+    out = np.empty((*x.shape, 2), dtype=np.float32)
+    np.multiply(rho, np.cos(theta), out=out[..., 0])
+    np.multiply(rho, np.sin(theta, out=theta), out=out[..., 1])
+    return out
 
-    Box-Muller in float32 (the observations are float32; NumPy's float32 ``log`` and ``cos`` are
-    vectorized) on two 24-bit uniforms of one 64-bit hash: ``u1`` in (0, 1) (tails to 5.9 sigma,
-    beyond that once in 3e8 draws), the angle in [0, 2 pi)."""
-    h = _mix(keys + counters * _GOLDEN)
-    u1 = (h >> _S40).astype(np.float32)
-    u1 += _HALF
-    u1 *= _UNIT
-    radius = np.sqrt(_MINUS_TWO * np.log(u1))
-    angle = (h & _LOW24).astype(np.float32)
-    angle *= _ANGLE
-    radius *= np.cos(angle)
-    return radius.astype(float)
+
+def standard_normal_pairs(keys: np.ndarray, counters: np.ndarray) -> np.ndarray:
+    """The normal pairs (float32, ``(..., 2)``) of hash number ``counters`` of the episodes ``keys``
+    (broadcast uint64 arrays): ``m = k P + q`` is hash ``q`` of step ``k`` (module docstring)."""
+    x = np.asarray(keys, dtype=np.uint64) + np.asarray(counters, dtype=np.uint64) * _GOLDEN
+    return _normal_pairs(np.ascontiguousarray(x))
 
 
+def _padded_std(spec: SensorSpec) -> np.ndarray:
+    """The noisy fields' stds as float32, padded with 0 to an even count (the hashes' pairs)."""
+    std = [spec.noise[j] for j in spec.noisy]
+    return np.array(std + [0.0] * (len(std) % 2), dtype=np.float32)
+
+
+# ----------------------------------------------------------------------------- one row, floats
 class FloatSensor:
     """The stage for one row on floats: :meth:`start` at a reset, :meth:`measure` at every step."""
 
     def __init__(self, spec: SensorSpec) -> None:
         self.spec = spec
         self._noisy = list(spec.noisy)
-        self._std = np.array([spec.noise[j] for j in spec.noisy])
         c = len(self._noisy)
-        # counters of a block's (step, field) pairs from its first step
-        self._grid = np.arange(BLOCK, dtype=np.uint64)[:, None] * np.uint64(c) + np.arange(c, dtype=np.uint64)
-        self._block_start = self._block_end = 0  # the steps [start, end) of the computed block
+        self._pairs = (c + 1) // 2
+        self._std = _padded_std(spec)
+        # hash-input offsets (k P + q) G of a block's (step, pair), from the block's first step
+        self._offsets = np.arange(BLOCK * self._pairs, dtype=np.uint64) * _GOLDEN
+        self._all_noisy = c == len(spec.fields)
+        self._biased = bool(spec.biased)
+        self._d = spec.delay
         self._bias = [0.0] * len(spec.fields)
         self._ring: list[tuple] = []
-        self._z: list[list[float]] = []
-        self._key = np.uint64(0)
+        self._z: list[list[float]] = []  # float32(std) z of the steps [first, first + len(z))
+        self._first = 0
+        self._key = 0
         self.measurement0: tuple = ()  #: the episode's measurement 0 (the reset's observed fields)
 
     def start(self, u: np.ndarray, values: tuple) -> tuple:
         """A new episode from its sensor uniforms ``u`` ``(draws,)``; returns measurement 0 of the true ``values``."""
         spec = self.spec
-        if spec.biased:  # the rows' expression -b + (b - -b) u, on floats
+        if self._biased:  # the rows' expression -b + (b - -b) u, on floats
             u_list = u.tolist()
             self._bias = [0.0] * len(spec.fields)
             for i, j in enumerate(spec.biased):
                 b = spec.bias[j]
                 self._bias[j] = -b + (b - -b) * u_list[i]
         if self._noisy:
-            self._key = np.uint64(_mix_int(int(float(u[-1]) * _SEED_SCALE)))
-            self._block_start = self._block_end = 0
+            self._key = _mix_int(int(float(u[-1]) * _SEED_SCALE))
+            self._block(0, FIRST_BLOCK)
         m = self.measurement0 = self._measurement(values, 0)
-        self._ring = [m] * (spec.delay + 1)
+        self._ring = [m] * (self._d + 1)
         return m
 
+    def _block(self, k: int, size: int) -> None:
+        """The scaled noise of the steps ``[k, k + size)``, as the rows compute it."""
+        p = self._pairs
+        x = self._offsets[: size * p] + np.uint64((self._key + k * p * _GOLDEN_INT) & _MASK64)
+        z = _normal_pairs(x).reshape(size, 2 * p)
+        z *= self._std
+        self._z = z[:, : len(self._noisy)].tolist()
+        self._first = k
+
     def _measurement(self, values: tuple, k: int) -> tuple:
-        out = [v + b for v, b in zip(values, self._bias, strict=True)]
-        if self._noisy:
-            if k == self._block_end:  # the next block of steps, scaled: std * z, as the rows compute it
-                # 16 steps first (many episodes are short), then doubling up to BLOCK
-                size = 16 if k == 0 else min(BLOCK, 2 * (self._block_end - self._block_start))
-                first = np.uint64(k * len(self._noisy))
-                self._z = (standard_normals(self._key, self._grid[:size] + first) * self._std).tolist()
-                self._block_start, self._block_end = k, k + size
-            z = self._z[k - self._block_start]
-            for n, j in enumerate(self._noisy):
-                out[j] = out[j] + z[n]
+        if not self._noisy:
+            return tuple(map(add, values, self._bias)) if self._biased else tuple(values)
+        i = k - self._first
+        if i == len(self._z):  # the next block: doubling, up to BLOCK
+            self._block(k, min(BLOCK, 2 * i))
+            i = 0
+        z = self._z[i]
+        if self._all_noisy:
+            return tuple(map(add, map(add, values, self._bias), z) if self._biased else map(add, values, z))
+        out = list(map(add, values, self._bias)) if self._biased else list(values)
+        for j, n in zip(self._noisy, z, strict=True):
+            out[j] += n
         return tuple(out)
 
     def measure(self, values: tuple, k: int) -> tuple:
         """The observed fields at step ``k`` (>= 1): measurement ``k - d`` of the delay line."""
-        d = self.spec.delay
         m = self._measurement(values, k)
+        d = self._d
         if d == 0:
             return m
         ring = self._ring
@@ -227,12 +288,14 @@ class FloatSensor:
         return ring[(k - d) % (d + 1)]
 
 
+# ----------------------------------------------------------------------------- n rows, arrays
 class RowSensor:
-    """The stage for ``n`` rows (fields as ``(n,)`` arrays): :meth:`start` for reset rows,
-    :meth:`record` once per step for every row, :meth:`observed` for the current observed fields.
+    """The stage for ``n`` rows (fields as ``(n,)`` arrays): :meth:`prepare` draws the next episodes
+    of some rows (ahead of their reset, or just before), :meth:`start` begins them, :meth:`record`
+    once per step for every row, :meth:`observed` for the current observed fields.
 
-    A row's noise at step k is computed from its episode key in the step (no per-row state to
-    build at a reset besides the key and the bias)."""
+    A row's noise at step k is computed from its episode key in the step; the noise of the first
+    measurement of a row's next episode is computed by :meth:`prepare` (many rows at once)."""
 
     def __init__(self, spec: SensorSpec, n: int) -> None:
         self.spec = spec
@@ -240,47 +303,79 @@ class RowSensor:
         m = len(spec.fields)
         self._noisy = list(spec.noisy)
         c = len(self._noisy)
-        self._std = np.array([spec.noise[j] for j in spec.noisy])[:, None]  # (noisy fields, 1)
+        p = self._pairs = (c + 1) // 2
+        self._std = _padded_std(spec).reshape(p, 2, 1)
         self._bias = np.zeros((m, n)) if spec.biased else None
+        self._next_bias = np.zeros((m, n)) if spec.biased else None
         self._ring = np.zeros((spec.delay + 1, m, n))
         self._slot = 0  # the ring slot of the newest measurement (all rows step together)
-        self._keys = np.zeros(n, dtype=np.uint64)
-        self._field = np.arange(c, dtype=np.uint64)[:, None]
-        self._c = np.uint64(c)
+        # per row and pair q, K + q G (the hash input at step 0); the next episodes' ones
+        self._keys = np.zeros((p, n), dtype=np.uint64)
+        self._next_keys = np.zeros((p, n), dtype=np.uint64)
+        self._next_noise = np.zeros((c, n), dtype=np.float32)  # of the next episodes' measurement 0
+        self._pair_offsets = (np.arange(p, dtype=np.uint64) * _GOLDEN)[:, None]
+        self._stride = np.uint64(p * _GOLDEN_INT & _MASK64)  # one step: P G
         self._all_noisy = c == m
+        self._noise = np.empty((2 * p, n), dtype=np.float32)
 
-    def _measure(self, values: Any, out: np.ndarray, k: np.ndarray, rows: np.ndarray | None) -> None:
-        """Measurement of ``values`` ``(fields, rows)`` at the rows' steps ``k`` into ``out``."""
-        if self._bias is None:
-            np.copyto(out, values)
-        else:
-            np.add(values, self._bias if rows is None else self._bias[:, rows], out=out)
+    def _scaled(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """float32(std) z ``(noisy fields, rows)`` of the hash inputs ``x`` ``(P, rows)`` into ``out``
+        ``(2P, rows)``."""
+        pairs = _normal_pairs(x)  # (P, rows, 2)
+        np.multiply(pairs.transpose(0, 2, 1), self._std, out=out.reshape(self._pairs, 2, -1))
+        return out[: len(self._noisy)]
+
+    def prepare(self, rows: np.ndarray, u: np.ndarray) -> None:
+        """The next episodes of ``rows`` from their sensor uniforms ``u`` ``(len(rows), draws)``: bias,
+        noise key and the noise of measurement 0 (used by the next :meth:`start` of these rows)."""
+        if self._next_bias is not None:
+            self._next_bias[:, rows] = _biases(self.spec, u).T
         if self._noisy:
-            keys = self._keys if rows is None else self._keys[rows]
-            counters = k.astype(np.uint64) * self._c + self._field  # (noisy fields, rows)
-            noise = standard_normals(keys, counters)
-            noise *= self._std
-            if self._all_noisy:
-                out += noise
-            else:
-                out[self._noisy] += noise
+            keys = episode_keys(u[:, -1]) + self._pair_offsets  # (P, len(rows))
+            self._next_keys[:, rows] = keys
+            out = np.empty((2 * self._pairs, len(rows)), dtype=np.float32)
+            self._next_noise[:, rows] = self._scaled(keys.copy(), out)
 
-    def start(self, rows: np.ndarray, u: np.ndarray, values: Any) -> None:
-        """New episodes in ``rows`` from their sensor uniforms ``u`` ``(len(rows), draws)``; ``values``
-        ``(fields, n)`` are the true fields of every row (only ``rows`` are read)."""
+    def start(self, rows: np.ndarray, values: Any) -> None:
+        """Begin the prepared episodes in ``rows``; ``values`` ``(fields, n)`` are the true fields of
+        every row (only ``rows`` are read)."""
+        first = np.asarray(values)[:, rows]  # a new array
         if self._bias is not None:
-            self._bias[:, rows] = _biases(self.spec, u).T
+            self._bias[:, rows] = bias = self._next_bias[:, rows]
+            first += bias
         if self._noisy:
-            self._keys[rows] = episode_keys(u[:, -1])
-        first = np.empty((len(self.spec.fields), len(rows)))
-        self._measure(np.asarray(values)[:, rows], first, np.zeros(len(rows), dtype=np.int64), rows)
+            self._keys[:, rows] = self._next_keys[:, rows]
+            if self._all_noisy:
+                first += self._next_noise[:, rows]
+            else:
+                first[self._noisy] += self._next_noise[:, rows]
         self._ring[:, :, rows] = first[None]
 
     def record(self, values: Any, k: np.ndarray) -> None:
-        """The measurement of every row at its step ``k`` (>= 1) into the delay line; ``values``
-        ``(fields, n)`` (an array or a sequence of rows)."""
+        """The measurement of every row at its step ``k`` (int64, >= 1) into the delay line;
+        ``values`` ``(fields, n)`` (an array or a sequence of rows)."""
         self._slot = (self._slot + 1) % (self.spec.delay + 1)
-        self._measure(values, self._ring[self._slot], k, None)
+        out = self._ring[self._slot]
+        if not self._noisy:
+            if self._bias is None:
+                np.copyto(out, values)
+            else:
+                np.add(values, self._bias, out=out)
+            return
+        x = np.multiply(np.asarray(k, dtype=np.int64).view(np.uint64), self._stride)
+        noise = self._scaled(np.add(self._keys, x), self._noise)
+        if self._all_noisy:
+            if self._bias is None:
+                np.add(values, noise, out=out)
+            else:
+                np.add(values, self._bias, out=out)
+                out += noise
+        else:
+            if self._bias is None:
+                np.copyto(out, values)
+            else:
+                np.add(values, self._bias, out=out)
+            out[self._noisy] += noise
 
     def observed(self) -> np.ndarray:
         """The observed fields ``(fields, n)``: the measurement ``d`` steps back (a view of the

@@ -175,8 +175,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         # The sensor stage: its uniforms follow each episode's other draws; drawn ahead with them.
         self._sensor = RowSensor(task.sensor, n) if task.sensor.active else None
         self._measured = slice(V if task.observation_mode == "state" else PSI, PSI + 1)  # rows of z it reads
-        self._next_sensor_u = np.zeros((n, task.sensor_draws))
         self._measured_high = task.observation_space.high[: len(task.sensor.fields), None].astype(float)
+        self._check_measured = not task.sensor_inside_bounds  # else only terminating steps need it
         # bias_rate_limit: the bias applied over the previous interval, the commanded one, the flags.
         self._bias = np.zeros(n)
         self._bias_command = np.zeros(n)
@@ -258,7 +258,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 continue
             spec = self._specs[sid]
             u = self._streams.draw(group, count + self.task.sensor_draws)
-            self._next_sensor_u[group] = u[:, count:]
+            if self.task.sensor_draws:  # the sensor stage's next episodes, with their first noise
+                self._sensor.prepare(group, u[:, count:])
             factors, command_u = split_draws(u[:, :count], self.task, spec)
             if factors is not None:
                 maps = drawn_plant_maps(self.task, factors)
@@ -296,7 +297,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._prefetch = None
         self._rows.start(rows, self._chunk[rows, 0])
         if self._sensor is not None:
-            self._sensor.start(rows, self._next_sensor_u[rows], self._rows.z[self._measured])
+            self._sensor.start(rows, self._rows.z[self._measured])
         if self.task.bias_step_limit is not None:
             self._bias[rows] = 0.0
             self._bias_command, self._rate_limited = self._bias_command.copy(), self._rate_limited.copy()
@@ -378,7 +379,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         obs = self._rows.observation(check_finite)
         if self._sensor is not None:  # the measured fields are the observation's head
             measured = self._sensor.observed()
-            if check_finite or (np.abs(measured) > self._measured_high).any():
+            if check_finite or (self._check_measured and (np.abs(measured) > self._measured_high).any()):
                 measured = clip_observation(measured, self._measured_high)
             obs[:, : len(measured)] = measured.T
         return obs

@@ -126,7 +126,9 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             self._command[rows] = 0.0
             self._limited[rows] = False
         if self._sensor is not None:
-            self._sensor.start(rows, episode.sensor if task.draws else np.empty((len(rows), 0)), self._x)
+            if task.sensor.draws:
+                self._sensor.prepare(rows, episode.sensor)
+            self._sensor.start(rows, self._x)
         self._clear_done(rows)
 
     def _reference(self) -> np.ndarray:
