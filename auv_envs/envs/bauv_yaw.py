@@ -191,6 +191,7 @@ class BAUVYawEnv(TaskEnv):
         self._command, self._limited = 0.0, False  # the commanded bias and the limit's flag
         self._measured_high = task.observation_space.high[: len(task.sensor.fields)].tolist()
         self._check_measured = not task.sensor_inside_bounds  # else only terminating steps need it
+        self._state_observed = task.observation_mode == "state"  # the measured fields: (v, r, psi) or (psi,)
         self.true_model: BAUVYawModel = task.fixed_true_model
         self._start_episode(None if isinstance(task.command, RandomCommand) else task.command)
 
@@ -230,7 +231,7 @@ class BAUVYawEnv(TaskEnv):
         if self._sensor is not None:
             values = self._x if self.observation_mode == "state" else self._x[2:]
             self._sensor.start(u[0, self._draws :] if draws else np.empty(0), values)
-            return self._measured(None, 0), self._info(0.0, False)
+            return self._observation0(), self._info(0.0, False)
         return self._row.observation(), self._info(0.0, False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -260,26 +261,29 @@ class BAUVYawEnv(TaskEnv):
         info = self._info(beta, saturated)
         if self.render_mode is not None:
             self._history.append((info["time"], psi, reference, *row.XY))
-        obs = row.observation(terminated) if self._sensor is None else self._measured(self._x, k1, terminated)
+        if self._sensor is None:
+            obs = row.observation(terminated)
+        else:  # the sensor stage (inline: a call per step counts here)
+            measured = self._sensor.measure(self._x if self._state_observed else (psi,), k1)
+            obs = np.array((*measured, state[4], reference), dtype=np.float32)
+            if terminated or (self._check_measured and self._outside(measured)):
+                obs = clip_observation(obs, self.observation_space.high)
         return obs, float(reward), terminated, truncated, info
 
-    def _measured(self, x: tuple[float, float, float] | None, k: int, terminated: bool = False) -> np.ndarray:
-        """The observation through the sensor stage: the measured fields (the observation's head,
-        ``(v, r, psi)`` or ``(psi,)``) of the true ``x`` at step ``k`` (None: the reset's
-        measurement), then the exact command and reference-model output."""
-        sensor = self._sensor
-        if x is None:
-            measured = sensor.measurement0
-        else:
-            measured = sensor.measure(x if self.observation_mode == "state" else x[2:], k)
+    def _observation0(self) -> np.ndarray:
+        """The reset's observation through the sensor stage: measurement 0 of the measured fields (the
+        observation's head, ``(v, r, psi)`` or ``(psi,)``), then the exact command and reference-model
+        output (:meth:`step` builds the later ones inline)."""
+        measured = self._sensor.measurement0
         _, _, _, _, command, reference = self._row.state
         obs = np.array((*measured, command, reference), dtype=np.float32)
-        # A terminating step may leave the bounds; the sensor's error cannot (task.sensor_inside_bounds).
-        if terminated or (
-            self._check_measured and any(abs(m) > h for m, h in zip(measured, self._measured_high, strict=True))
-        ):
+        # The sensor's error cannot leave the bounds (task.sensor_inside_bounds) unless checked here.
+        if self._check_measured and self._outside(measured):
             return clip_observation(obs, self.observation_space.high)
         return obs
+
+    def _outside(self, measured: tuple) -> bool:
+        return any(abs(m) > h for m, h in zip(measured, self._measured_high, strict=True))
 
     def _info(self, beta: float, saturated: bool) -> dict[str, Any]:
         row = self._row

@@ -230,6 +230,8 @@ class FloatSensor:
         self._all_noisy = c == len(spec.fields)
         self._biased = bool(spec.biased)
         self._d = spec.delay
+        self._ring_size = spec.delay + 1
+        self._plain = self._all_noisy and not self._biased
         self._bias = [0.0] * len(spec.fields)
         self._ring: list[tuple] = []
         self._z: list[list[float]] = []  # float32(std) z of the steps [first, first + len(z))
@@ -256,7 +258,7 @@ class FloatSensor:
     def _block(self, k: int, size: int) -> None:
         """The scaled noise of the steps ``[k, k + size)``, as the rows compute it."""
         p = self._pairs
-        x = self._offsets[: size * p] + np.uint64((self._key + k * p * _GOLDEN_INT) & _MASK64)
+        x = self._offsets[: size * p] + ((self._key + k * p * _GOLDEN_INT) & _MASK64)
         z = _normal_pairs(x).reshape(size, 2 * p)
         z *= self._std
         self._z = z[:, : len(self._noisy)].tolist()
@@ -265,27 +267,35 @@ class FloatSensor:
     def _measurement(self, values: tuple, k: int) -> tuple:
         if not self._noisy:
             return tuple(map(add, values, self._bias)) if self._biased else tuple(values)
+        z = self._z
         i = k - self._first
-        if i == len(self._z):  # the next block: doubling, up to BLOCK
+        if i == len(z):  # the next block: doubling, up to BLOCK
             self._block(k, min(BLOCK, 2 * i))
-            i = 0
-        z = self._z[i]
+            z, i = self._z, 0
         if self._all_noisy:
-            return tuple(map(add, map(add, values, self._bias), z) if self._biased else map(add, values, z))
+            return tuple(map(add, map(add, values, self._bias), z[i]) if self._biased else map(add, values, z[i]))
         out = list(map(add, values, self._bias)) if self._biased else list(values)
-        for j, n in zip(self._noisy, z, strict=True):
+        for j, n in zip(self._noisy, z[i], strict=True):
             out[j] += n
         return tuple(out)
 
     def measure(self, values: tuple, k: int) -> tuple:
         """The observed fields at step ``k`` (>= 1): measurement ``k - d`` of the delay line."""
-        m = self._measurement(values, k)
-        d = self._d
-        if d == 0:
+        if self._plain:  # every field noisy, no bias: _measurement's first case, inline
+            z = self._z
+            i = k - self._first
+            if i == len(z):
+                self._block(k, min(BLOCK, 2 * i))
+                z, i = self._z, 0
+            m = tuple(map(add, values, z[i]))
+        else:
+            m = self._measurement(values, k)
+        n = self._ring_size
+        if n == 1:
             return m
         ring = self._ring
-        ring[k % (d + 1)] = m
-        return ring[(k - d) % (d + 1)]
+        ring[k % n] = m
+        return ring[(k - self._d) % n]
 
 
 # ----------------------------------------------------------------------------- n rows, arrays

@@ -376,12 +376,14 @@ class BAUVYawVectorEnv(NativeVectorEnv):
 
     # ------------------------------------------------------------------ helpers
     def _observation(self, check_finite: bool = True) -> np.ndarray:
-        obs = self._rows.observation(check_finite)
-        if self._sensor is not None:  # the measured fields are the observation's head
-            measured = self._sensor.observed()
-            if check_finite or (self._check_measured and (np.abs(measured) > self._measured_high).any()):
-                measured = clip_observation(measured, self._measured_high)
-            obs[:, : len(measured)] = measured.T
+        if self._sensor is None:
+            return self._rows.observation(check_finite)
+        obs = self._rows.observation(False)
+        measured = self._sensor.observed()  # the measured fields are the observation's head
+        obs[:, : len(measured)] = measured.T
+        # One clip of the float32 observation (the single env's order: the cast, then the clip).
+        if check_finite or (self._check_measured and (np.abs(measured) > self._measured_high).any()):
+            obs = clip_observation(obs, self.single_observation_space.high)
         return obs
 
     def _info(self, beta: np.ndarray, saturated: np.ndarray, mask: np.ndarray | None) -> dict[str, Any]:
