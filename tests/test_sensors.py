@@ -103,9 +103,9 @@ def test_counter_based_normals_are_standard_normal() -> None:
     from scipy import stats
 
     keys = episode_keys(np.random.default_rng(5).random(64))
-    pairs = standard_normal_pairs(keys[None, :], np.arange(1000, dtype=np.uint64)[:, None])  # (counter, episode, 2)
-    assert pairs.dtype == np.float32 and pairs.shape == (1000, 64, 2)
-    z = pairs.astype(float)
+    pairs = standard_normal_pairs(keys[None, :], np.arange(1000, dtype=np.uint64)[:, None])  # (2, counter, episode)
+    assert pairs.dtype == np.float32 and pairs.shape == (2, 1000, 64)
+    z = np.moveaxis(pairs, 0, -1).astype(float)  # (counter, episode, cos/sin)
     for part in (z[..., 0], z[..., 1], z):
         assert stats.kstest(part.ravel(), "norm").pvalue > 1e-4
     bound = stats.norm.ppf(1 - 0.5e-4)
@@ -116,7 +116,7 @@ def test_counter_based_normals_are_standard_normal() -> None:
     across = np.corrcoef(seq[:, :-1].ravel(), seq[:, 1:].ravel())[0, 1]  # neighbouring episodes
     assert abs(across) < bound / np.sqrt(seq[:, 1:].size)
     # one episode's numbers alone are the same numbers (a pure function of key and counter)
-    assert np.array_equal(standard_normal_pairs(keys[3], np.arange(10, dtype=np.uint64)), pairs[:10, 3])
+    assert np.array_equal(standard_normal_pairs(keys[3], np.arange(10, dtype=np.uint64)), pairs[:, :10, 3])
 
 
 def test_every_normal_is_within_max_abs_normal() -> None:
@@ -142,7 +142,7 @@ def test_pairs_fill_the_noisy_fields_in_order() -> None:
     values = signals(40, 1)[:, :, 0]
     got = [f.start(u, tuple(values[0]))] + [f.measure(tuple(values[k]), k) for k in range(1, 41)]
     key = episode_keys(u[-1:])
-    pairs = standard_normal_pairs(key, np.arange(2 * 41, dtype=np.uint64)).reshape(41, 4)
+    pairs = np.moveaxis(standard_normal_pairs(key, np.arange(2 * 41, dtype=np.uint64)), 0, -1).reshape(41, 4)
     std = np.float32([0.1, 0.2, 0.3])
     bias = np.array([0.0, -0.5 + 1.0 * 0.3, 0.0])
     want = (values + bias) + (pairs[:, :3] * std).astype(float)

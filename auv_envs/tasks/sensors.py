@@ -157,16 +157,15 @@ _TAU = np.float32(2.0 * np.pi)
 MAX_ABS_NORMAL = float(np.sqrt(_MINUS_TWO * np.log(np.float32(2.0**-23))))
 
 
-def _mix(x: np.ndarray) -> np.ndarray:
-    """MurmurHash3's 64-bit finalizer on a uint64 array (wrapping arithmetic), in place."""
-    t = x >> _S33
-    x ^= t
-    x *= _MIX1
-    np.right_shift(x, _S33, out=t)
-    x ^= t
-    x *= _MIX2
-    np.right_shift(x, _S33, out=t)
-    x ^= t
+def _mix(x: np.ndarray, work: np.ndarray | None = None) -> np.ndarray:
+    """MurmurHash3's 64-bit finalizer on a uint64 array (wrapping arithmetic), in place (``work``:
+    an array of x's shape for the shifts)."""
+    t = np.empty_like(x) if work is None else work
+    for multiplier in (_MIX1, _MIX2, None):
+        np.right_shift(x, _S33, out=t)
+        x ^= t
+        if multiplier is not None:
+            x *= multiplier
     return x
 
 
@@ -184,27 +183,40 @@ def episode_keys(u: np.ndarray) -> np.ndarray:
     return _mix((np.asarray(u, dtype=float) * _SEED_SCALE).astype(np.uint64))
 
 
-def _normal_pairs(x: np.ndarray) -> np.ndarray:
-    """The two standard normals (float32, shape ``x.shape + (2,)``: cos part, sin part) of each
-    hash input ``x = K + m G`` (a C-contiguous uint64 array, overwritten by its hash)."""
-    halves = _mix(x).view(np.uint32).reshape(*x.shape, 2)
+class _Buffers:
+    """Work arrays of :func:`_normal_pairs` for inputs of one shape (the vector env's every step)."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shift = np.empty(shape, dtype=np.uint64)
+        self.rho = np.empty(shape, dtype=np.float32)
+        self.theta = np.empty(shape, dtype=np.float32)
+        self.trig = np.empty(shape, dtype=np.float32)
+        self.out = np.empty((2, *shape), dtype=np.float32)
+
+
+def _normal_pairs(x: np.ndarray, buffers: _Buffers | None = None) -> np.ndarray:
+    """The two standard normals (float32, shape ``(2, *x.shape)``: the cos parts, the sin parts) of
+    each hash input ``x = K + m G`` (a C-contiguous uint64 array, overwritten by its hash); the
+    result is ``buffers.out`` if given (valid until their next use)."""
+    b = buffers or _Buffers(x.shape)
+    halves = _mix(x, b.shift).view(np.uint32).reshape(*x.shape, 2)
     np.right_shift(halves, _S9, out=halves)
     np.bitwise_or(halves, _ONE_BITS, out=halves)
     unit = halves.view(np.float32)  # A, B in [1, 2)
-    rho = np.subtract(_TWO, unit[..., _HIGH])  # 2 - A in (0, 1], exact; a contiguous array
+    rho = np.subtract(_TWO, unit[..., _HIGH], out=b.rho)  # 2 - A in (0, 1], exact; contiguous
     np.log(rho, out=rho)
     np.multiply(rho, _MINUS_TWO, out=rho)
     np.sqrt(rho, out=rho)
-    theta = np.multiply(unit[..., _LOW], _TAU)
-    out = np.empty((*x.shape, 2), dtype=np.float32)
-    np.multiply(rho, np.cos(theta), out=out[..., 0])
-    np.multiply(rho, np.sin(theta, out=theta), out=out[..., 1])
-    return out
+    theta = np.multiply(unit[..., _LOW], _TAU, out=b.theta)
+    np.multiply(rho, np.cos(theta, out=b.trig), out=b.out[0])
+    np.multiply(rho, np.sin(theta, out=b.trig), out=b.out[1])
+    return b.out
 
 
 def standard_normal_pairs(keys: np.ndarray, counters: np.ndarray) -> np.ndarray:
-    """The normal pairs (float32, ``(..., 2)``) of hash number ``counters`` of the episodes ``keys``
-    (broadcast uint64 arrays): ``m = k P + q`` is hash ``q`` of step ``k`` (module docstring)."""
+    """The normal pairs (float32, ``(2, ...)``: cos parts, sin parts) of hash number ``counters`` of
+    the episodes ``keys`` (broadcast uint64 arrays): ``m = k P + q`` is hash ``q`` of step ``k``
+    (module docstring)."""
     x = np.asarray(keys, dtype=np.uint64) + np.asarray(counters, dtype=np.uint64) * _GOLDEN
     return _normal_pairs(np.ascontiguousarray(x))
 
@@ -259,8 +271,8 @@ class FloatSensor:
         """The scaled noise of the steps ``[k, k + size)``, as the rows compute it."""
         p = self._pairs
         x = self._offsets[: size * p] + ((self._key + k * p * _GOLDEN_INT) & _MASK64)
-        z = _normal_pairs(x).reshape(size, 2 * p)
-        z *= self._std
+        pairs = _normal_pairs(x).reshape(2, size, p).transpose(1, 2, 0)  # (step, pair, cos/sin)
+        z = np.multiply(pairs, self._std.reshape(p, 2), order="C").reshape(size, 2 * p)
         self._z = z[:, : len(self._noisy)].tolist()
         self._first = k
 
@@ -327,12 +339,14 @@ class RowSensor:
         self._stride = np.uint64(p * _GOLDEN_INT & _MASK64)  # one step: P G
         self._all_noisy = c == m
         self._noise = np.empty((2 * p, n), dtype=np.float32)
+        self._x = np.empty((p, n), dtype=np.uint64)  # a step's hash inputs
+        self._buffers = _Buffers((p, n))
 
-    def _scaled(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    def _scaled(self, x: np.ndarray, out: np.ndarray, buffers: _Buffers | None = None) -> np.ndarray:
         """float32(std) z ``(noisy fields, rows)`` of the hash inputs ``x`` ``(P, rows)`` into ``out``
         ``(2P, rows)``."""
-        pairs = _normal_pairs(x)  # (P, rows, 2)
-        np.multiply(pairs.transpose(0, 2, 1), self._std, out=out.reshape(self._pairs, 2, -1))
+        pairs = _normal_pairs(x, buffers)  # (cos/sin, pair, rows)
+        np.multiply(pairs.transpose(1, 0, 2), self._std, out=out.reshape(self._pairs, 2, -1))
         return out[: len(self._noisy)]
 
     def prepare(self, rows: np.ndarray, u: np.ndarray) -> None:
@@ -373,7 +387,7 @@ class RowSensor:
                 np.add(values, self._bias, out=out)
             return
         x = np.multiply(np.asarray(k, dtype=np.int64).view(np.uint64), self._stride)
-        noise = self._scaled(np.add(self._keys, x), self._noise)
+        noise = self._scaled(np.add(self._keys, x, out=self._x), self._noise, self._buffers)
         if self._all_noisy:
             if self._bias is None:
                 np.add(values, noise, out=out)
