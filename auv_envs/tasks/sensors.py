@@ -56,6 +56,7 @@ __all__ = [
     "FIRST_BLOCK",
     "MAX_ABS_NORMAL",
     "MAX_DELAY",
+    "ROW_BLOCK",
     "FloatSensor",
     "RowSensor",
     "SensorSpec",
@@ -69,6 +70,8 @@ __all__ = [
 #: episodes are shorter; the cost of a block is mostly per call), then doubling up to BLOCK.
 FIRST_BLOCK = 32
 BLOCK = 256
+#: Steps of noise the vector env computes at once for every row.
+ROW_BLOCK = 8
 #: Largest measurement delay [decision intervals].
 MAX_DELAY = 1000
 _SEED_SCALE = float(2**53)  # a uniform in [0, 1) has 53 random bits: the noise generator's seed
@@ -184,33 +187,36 @@ def episode_keys(u: np.ndarray) -> np.ndarray:
 
 
 class _Buffers:
-    """Work arrays of :func:`_normal_pairs` for inputs of one shape (the vector env's every step)."""
+    """Work arrays of :func:`_normal_pairs` for inputs of up to ``shape`` (the first axis may be
+    shorter: views of the first rows), allocated once by the sensors that call it often."""
 
     def __init__(self, shape: tuple[int, ...]) -> None:
         self.shift = np.empty(shape, dtype=np.uint64)
         self.rho = np.empty(shape, dtype=np.float32)
         self.theta = np.empty(shape, dtype=np.float32)
-        self.trig = np.empty(shape, dtype=np.float32)
         self.out = np.empty((2, *shape), dtype=np.float32)
 
 
 def _normal_pairs(x: np.ndarray, buffers: _Buffers | None = None) -> np.ndarray:
     """The two standard normals (float32, shape ``(2, *x.shape)``: the cos parts, the sin parts) of
     each hash input ``x = K + m G`` (a C-contiguous uint64 array, overwritten by its hash); the
-    result is ``buffers.out`` if given (valid until their next use)."""
+    result is a view of ``buffers.out`` if given (valid until their next use)."""
     b = buffers or _Buffers(x.shape)
-    halves = _mix(x, b.shift).view(np.uint32).reshape(*x.shape, 2)
+    m = len(x)
+    halves = _mix(x, b.shift[:m]).view(np.uint32).reshape(*x.shape, 2)
     np.right_shift(halves, _S9, out=halves)
     np.bitwise_or(halves, _ONE_BITS, out=halves)
     unit = halves.view(np.float32)  # A, B in [1, 2)
-    rho = np.subtract(_TWO, unit[..., _HIGH], out=b.rho)  # 2 - A in (0, 1], exact; contiguous
+    rho = np.subtract(_TWO, unit[..., _HIGH], out=b.rho[:m])  # 2 - A in (0, 1], exact; contiguous
     np.log(rho, out=rho)
     np.multiply(rho, _MINUS_TWO, out=rho)
     np.sqrt(rho, out=rho)
-    theta = np.multiply(unit[..., _LOW], _TAU, out=b.theta)
-    np.multiply(rho, np.cos(theta, out=b.trig), out=b.out[0])
-    np.multiply(rho, np.sin(theta, out=b.trig), out=b.out[1])
-    return b.out
+    theta = np.multiply(unit[..., _LOW], _TAU, out=b.theta[:m])
+    out = b.out[:, :m]
+    np.cos(theta, out=out[0])
+    np.sin(theta, out=out[1])
+    out *= rho
+    return out
 
 
 def standard_normal_pairs(keys: np.ndarray, counters: np.ndarray) -> np.ndarray:
@@ -239,6 +245,7 @@ class FloatSensor:
         self._std = _padded_std(spec)
         # hash-input offsets (k P + q) G of a block's (step, pair), from the block's first step
         self._offsets = np.arange(BLOCK * self._pairs, dtype=np.uint64) * _GOLDEN
+        self._buffers = _Buffers((BLOCK * self._pairs,))
         self._all_noisy = c == len(spec.fields)
         self._biased = bool(spec.biased)
         self._d = spec.delay
@@ -271,7 +278,7 @@ class FloatSensor:
         """The scaled noise of the steps ``[k, k + size)``, as the rows compute it."""
         p = self._pairs
         x = self._offsets[: size * p] + ((self._key + k * p * _GOLDEN_INT) & _MASK64)
-        pairs = _normal_pairs(x).reshape(2, size, p).transpose(1, 2, 0)  # (step, pair, cos/sin)
+        pairs = _normal_pairs(x, self._buffers).reshape(2, size, p).transpose(1, 2, 0)  # (step, pair, cos/sin)
         z = np.multiply(pairs, self._std.reshape(p, 2), order="C").reshape(size, 2 * p)
         self._z = z[:, : len(self._noisy)].tolist()
         self._first = k
@@ -316,8 +323,12 @@ class RowSensor:
     of some rows (ahead of their reset, or just before), :meth:`start` begins them, :meth:`record`
     once per step for every row, :meth:`observed` for the current observed fields.
 
-    A row's noise at step k is computed from its episode key in the step; the noise of the first
-    measurement of a row's next episode is computed by :meth:`prepare` (many rows at once)."""
+    The noise is computed for :data:`ROW_BLOCK` steps of every row at once (from each row's key
+    and step counter ``k``, as the single env computes it); :meth:`prepare` computes the first
+    ``ROW_BLOCK`` steps of the next episodes, and :meth:`start` puts them in the place of the
+    block's remaining steps of the rows it starts. So :meth:`record` must see every row's steps
+    in order: once per step, ``k`` one more than at the last record, or 1 after a :meth:`start`
+    (as the vector envs step)."""
 
     def __init__(self, spec: SensorSpec, n: int) -> None:
         self.spec = spec
@@ -331,34 +342,51 @@ class RowSensor:
         self._next_bias = np.zeros((m, n)) if spec.biased else None
         self._ring = np.zeros((spec.delay + 1, m, n))
         self._slot = 0  # the ring slot of the newest measurement (all rows step together)
+        self._all_noisy = c == m
         # per row and pair q, K + q G (the hash input at step 0); the next episodes' ones
         self._keys = np.zeros((p, n), dtype=np.uint64)
         self._next_keys = np.zeros((p, n), dtype=np.uint64)
-        self._next_noise = np.zeros((c, n), dtype=np.float32)  # of the next episodes' measurement 0
         self._pair_offsets = (np.arange(p, dtype=np.uint64) * _GOLDEN)[:, None]
         self._stride = np.uint64(p * _GOLDEN_INT & _MASK64)  # one step: P G
-        self._all_noisy = c == m
-        self._noise = np.empty((2 * p, n), dtype=np.float32)
-        self._x = np.empty((p, n), dtype=np.uint64)  # a step's hash inputs
-        self._buffers = _Buffers((p, n))
+        b = ROW_BLOCK
+        self._steps = np.arange(b, dtype=np.uint64)[:, None]  # a block's steps from its first
+        self._block = np.empty((b, 2 * p, n), dtype=np.float32)  # float32(std) z, steps of the block
+        self._used = b  # steps of the block recorded (all: the next record computes a block)
+        self._next_block = np.zeros((b, c, n), dtype=np.float32)  # the next episodes' steps 0 .. b-1
+        self._next_index = (np.arange(b * c) * n).reshape(b, c, 1)  # flat index of [step, field, 0]
+        self._block_k = np.empty((b, n), dtype=np.uint64)
+        self._block_x = np.empty((b, p, n), dtype=np.uint64)
+        self._buffers = _Buffers((b, p, n))
 
     def _scaled(self, x: np.ndarray, out: np.ndarray, buffers: _Buffers | None = None) -> np.ndarray:
-        """float32(std) z ``(noisy fields, rows)`` of the hash inputs ``x`` ``(P, rows)`` into ``out``
-        ``(2P, rows)``."""
-        pairs = _normal_pairs(x, buffers)  # (cos/sin, pair, rows)
-        np.multiply(pairs.transpose(1, 0, 2), self._std, out=out.reshape(self._pairs, 2, -1))
-        return out[: len(self._noisy)]
+        """float32(std) z ``(steps, 2P, rows)`` (noisy field 2q + e) of the hash inputs ``x``
+        ``(steps, P, rows)`` into ``out``."""
+        pairs = _normal_pairs(x, buffers)  # (cos/sin, steps, pair, rows)
+        steps, p, rows = x.shape
+        np.multiply(pairs.transpose(1, 2, 0, 3), self._std, out=out.reshape(steps, p, 2, rows))
+        return out
+
+    def _refill(self, k: np.ndarray) -> None:
+        """The noise of every row's steps ``k .. k + ROW_BLOCK - 1``."""
+        kb = np.add(np.asarray(k, dtype=np.int64).view(np.uint64), self._steps, out=self._block_k)
+        kb *= self._stride
+        x = np.add(self._keys, kb[:, None, :], out=self._block_x)
+        self._scaled(x, self._block, self._buffers)
+        self._used = 0
 
     def prepare(self, rows: np.ndarray, u: np.ndarray) -> None:
         """The next episodes of ``rows`` from their sensor uniforms ``u`` ``(len(rows), draws)``: bias,
-        noise key and the noise of measurement 0 (used by the next :meth:`start` of these rows)."""
+        noise key and the noise of their first steps (used by the next :meth:`start` of these rows)."""
         if self._next_bias is not None:
             self._next_bias[:, rows] = _biases(self.spec, u).T
         if self._noisy:
             keys = episode_keys(u[:, -1]) + self._pair_offsets  # (P, len(rows))
             self._next_keys[:, rows] = keys
-            out = np.empty((2 * self._pairs, len(rows)), dtype=np.float32)
-            self._next_noise[:, rows] = self._scaled(keys.copy(), out)
+            x = keys + (self._steps * self._stride)[:, :, None]  # (ROW_BLOCK, P, len(rows))
+            out = np.empty((ROW_BLOCK, 2 * self._pairs, len(rows)), dtype=np.float32)
+            noise = self._scaled(x, out)[:, : len(self._noisy)]
+            # next_block[:, :, rows] = noise, by flat indices (a contiguous source: ~20x faster)
+            self._next_block.reshape(-1)[(self._next_index + rows).ravel()] = noise.ravel()
 
     def start(self, rows: np.ndarray, values: Any) -> None:
         """Begin the prepared episodes in ``rows``; ``values`` ``(fields, n)`` are the true fields of
@@ -369,10 +397,14 @@ class RowSensor:
             first += bias
         if self._noisy:
             self._keys[:, rows] = self._next_keys[:, rows]
+            noise = self._next_block[:, :, rows]
             if self._all_noisy:
-                first += self._next_noise[:, rows]
+                first += noise[0]
             else:
-                first[self._noisy] += self._next_noise[:, rows]
+                first[self._noisy] += noise[0]
+            rest = ROW_BLOCK - self._used  # the block's steps still to record: the new episode's 1, 2, ...
+            if rest:
+                self._block[self._used :, : len(self._noisy), rows] = noise[1 : 1 + rest]
         self._ring[:, :, rows] = first[None]
 
     def record(self, values: Any, k: np.ndarray) -> None:
@@ -386,8 +418,10 @@ class RowSensor:
             else:
                 np.add(values, self._bias, out=out)
             return
-        x = np.multiply(np.asarray(k, dtype=np.int64).view(np.uint64), self._stride)
-        noise = self._scaled(np.add(self._keys, x, out=self._x), self._noise, self._buffers)
+        if self._used == ROW_BLOCK:
+            self._refill(k)
+        noise = self._block[self._used, : len(self._noisy)]
+        self._used += 1
         if self._all_noisy:
             if self._bias is None:
                 np.add(values, noise, out=out)
