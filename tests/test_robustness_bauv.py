@@ -163,3 +163,28 @@ def test_bad_axis_settings_name_the_field(kwargs, match) -> None:
         gym.make("BAUVYaw-v0", **kwargs)
     with pytest.raises(SettingError, match=match):
         gym.make_vec("BAUVYaw-v0", num_envs=2, **kwargs)
+
+
+@pytest.mark.parametrize("observation", ["state", "output"])
+def test_largest_sensor_error_stays_inside_the_observation_bounds(observation) -> None:
+    """With the largest allowed noise and bias on every measured field the bias bound plus the
+    generator's largest noise is inside each field's margin beyond the running envelope (so a
+    running episode's measurement never leaves the bounds and needs no check); the margin is the
+    observation bound minus the envelope, recomputed here from the termination rules."""
+    from auv_envs.tasks.bauv_yaw import MAX_SWAY_SPEED, MAX_YAW_RATE, BAUVYawConfig, BAUVYawTask
+    from auv_envs.tasks.bauv_yaw_settings import SENSOR_BOUNDS, SENSOR_FIELDS
+    from auv_envs.tasks.sensors import MAX_ABS_NORMAL
+
+    fields = SENSOR_FIELDS[observation]
+    top = {f: SENSOR_BOUNDS[f] for f in fields}
+    task = BAUVYawTask(BAUVYawConfig(observation=observation, sensor_noise=top, sensor_bias=top))
+    assert task.sensor_inside_bounds
+    high = task.observation_space.high.astype(float)
+    command_bound = high[-1]  # psi_ref's bound: the command's largest |r(kT)|
+    envelope = {"v": MAX_SWAY_SPEED, "r": MAX_YAW_RATE, "psi": command_bound + task.max_heading_error}
+    for j, f in enumerate(fields):
+        assert SENSOR_BOUNDS[f] * (1 + MAX_ABS_NORMAL) < high[j] - envelope[f], f
+    # and a stage that could leave them is checked: a margin smaller than the error
+    assert not BAUVYawTask(
+        BAUVYawConfig(sensor_noise={"v": 0.5}), observation_high=np.full(5, 5.5)
+    ).sensor_inside_bounds

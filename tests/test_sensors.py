@@ -9,6 +9,7 @@ from auv_envs.settings import SettingError
 from auv_envs.tasks.sensors import (
     BLOCK,
     MAX_ABS_NORMAL,
+    ROW_BLOCK,
     FloatSensor,
     RowSensor,
     check_field_map,
@@ -147,3 +148,33 @@ def test_pairs_fill_the_noisy_fields_in_order() -> None:
     bias = np.array([0.0, -0.5 + 1.0 * 0.3, 0.0])
     want = (values + bias) + (pairs[:, :3] * std).astype(float)
     assert np.array_equal(np.array(got), want)
+
+
+def test_rows_started_at_different_steps_equal_float_rows() -> None:
+    """Rows whose episodes start at different steps (inside and across the rows' noise blocks),
+    drawn ahead some steps before they start, as the vector env does: each equals a FloatSensor."""
+    s = spec({"a": 0.1, "b": 0.2, "c": 0.3}, {"a": 0.2}, 1)
+    n, steps = 4, 5 * ROW_BLOCK + 3
+    lengths = [3, ROW_BLOCK, ROW_BLOCK + 1, 2 * ROW_BLOCK - 1]  # row i restarts every lengths[i] steps
+    values = signals(steps, n, seed=2)
+    rng = np.random.default_rng(3)
+    rows, singles = RowSensor(s, n), [FloatSensor(s) for _ in range(n)]
+    u = rng.random((n, s.draws))
+    rows.prepare(np.arange(n), u)
+    rows.start(np.arange(n), values[0])
+    want = [f.start(u[i], tuple(values[0, :, i].tolist())) for i, f in enumerate(singles)]
+    assert np.array_equal(rows.observed(), np.array(want).T)
+    k = np.zeros(n, dtype=np.int64)
+    for t in range(1, steps + 1):
+        k += 1
+        rows.record(values[t], k)
+        ending = np.flatnonzero(k == np.array(lengths))
+        got = [f.measure(tuple(values[t, :, i].tolist()), int(k[i])) for i, f in enumerate(singles)]
+        if len(ending):  # the next episodes: drawn ahead, then started (values of this step)
+            u_next = rng.random((len(ending), s.draws))
+            rows.prepare(ending, u_next)
+            rows.start(ending, values[t])
+            for j, i in enumerate(ending.tolist()):
+                got[i] = singles[i].start(u_next[j], tuple(values[t, :, i].tolist()))
+            k[ending] = 0
+        assert np.array_equal(rows.observed(), np.array(got).T), t

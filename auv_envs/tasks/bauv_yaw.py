@@ -174,14 +174,22 @@ class BAUVYawTask:
         self.sensor_draws = self.sensor.draws if self.sensor.active else 0
         #: True if no measurement of a running episode can leave the observation bounds: the
         #: sensor's largest error (bias bound + largest noise) is inside every measured field's
-        #: margin (float32 rounding of the bounds included). Then only a terminating step, whose
-        #: observation is clipped anyway, needs the bounds check.
+        #: room between the bounds and the running envelope (float32 rounding of the bounds
+        #: included). Then only a terminating step, whose observation is clipped anyway, needs the
+        #: bounds check.
         self.sensor_inside_bounds = all(
-            e < OBSERVATION_MARGIN[f] - 2.0**-20 * float(h)
-            for f, e, h in zip(self.sensor.fields, self.sensor.max_error(), high, strict=False)
+            e < float(h) * (1.0 - 2.0**-20) - limit
+            for e, h, limit in zip(self.sensor.max_error(), high, self._running_envelope(high), strict=False)
         )
         #: The largest change of the applied bias per decision interval [rad] (None: no limit).
         self.bias_step_limit = config.bias_rate_limit
+
+    def _running_envelope(self, high: np.ndarray) -> list[float]:
+        """The largest ``|value|`` of each measured field in a running (not terminated) episode:
+        ``|v|``, ``|r|`` within the validity envelope, ``|psi| <= |psi_ref| + max_heading_error``
+        (``high``'s last entry bounds ``psi_ref``, the command)."""
+        limits = {"v": MAX_SWAY_SPEED, "r": MAX_YAW_RATE, "psi": float(high[-1]) + self.max_heading_error}
+        return [limits[f] for f in self.sensor.fields]
 
     def observation_high(self, command: Command) -> np.ndarray:
         """Observation bounds for ``command``: the command's largest ``|r(kT)|`` for ``psi_cmd`` and

@@ -33,10 +33,11 @@ arrays in every path, whose results do not depend on an element's position; the 
 integer arithmetic or correctly rounded, so every path gets the same numbers.
 
 :class:`FloatSensor` is the stage for one row on Python floats (the single env: a NumPy call
-costs more than the whole expression; it computes the noise of a block of steps at once),
-:class:`RowSensor` for ``(n,)`` arrays of rows (the vector env: one step of every row at once,
-and the first measurement of the next episodes when they are drawn ahead); both evaluate the same
-sums in the same order, so they agree bit for bit.
+costs more than the whole expression; it computes the noise of a block of steps at once:
+:data:`FIRST_BLOCK` at a reset, then doubling up to :data:`BLOCK`), :class:`RowSensor` for
+``(n,)`` arrays of rows (the vector env: :data:`ROW_BLOCK` steps of every row at once, and the
+first steps of the next episodes when they are drawn ahead); both evaluate the same sums in the
+same order, so they agree bit for bit.
 """
 
 from __future__ import annotations
