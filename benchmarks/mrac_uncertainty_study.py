@@ -32,6 +32,7 @@ import auv_envs  # noqa: F401  (registers the environments)
 import baselines
 from auv_envs.scenarios import get_scenario
 from auv_envs.tasks.bauv_yaw import MAX_SWAY_SPEED, MAX_YAW_RATE
+from auv_envs.units import DEG
 from baselines.evaluation.metrics import tracking_metrics
 from baselines.evaluation.rollout import rollout
 
@@ -48,7 +49,6 @@ MODIFICATIONS = ("none", "sigma", "projection")
 SCALES = (0.5, 2.0 / 3.0, 1.0, 1.5)  # theta(0) = s theta*_nominal, i.e. u = 1 - s
 FAST = 0.9  # gain_fraction c near its bound 1 of Gamma = c (2 / k_p°) I (4.25): the fastest stable gradient
 OFF = {"gain_fraction": 1e-12, "rho_gain": 1e-12}  # adaptation off (both gains must be > 0)
-DEG = math.pi / 180.0
 
 
 @dataclass

@@ -45,13 +45,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 from agents.statistics import iqm, stratified_bootstrap_ci
+from auv_envs.units import DEG
 from baselines.evaluation.cli import main as evaluate
 from baselines.evaluation.journal import JOURNAL_NAME, JournalError, read_arguments
 from baselines.evaluation.plan import UsageError
 from baselines.evaluation.sweep import Sweep, parse_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-DEG = math.pi / 180
 NOMINAL = "nominal"
 THESIS = "thesis"
 

@@ -12,20 +12,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from auv_envs.units import DEG
 from baselines.evaluation.cli import main as evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "robustness.md"
 FIGURES = ROOT / "docs" / "figures" / "robustness"
 BEGIN, END = "<!-- study:begin -->", "<!-- study:end -->"
-DEG = math.pi / 180
 
 #: (name, scenarios, controllers, sweep, episodes, figure metric). Noise sweeps take several
 #: episodes (the noise is the random part); delay, rate limit and current are deterministic.
