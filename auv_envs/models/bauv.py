@@ -17,8 +17,10 @@ The thesis states ``n_fins = 2`` but its reported gains are reproduced (within a
 only with ``n_fins = 1``; the default is therefore 1 (see docs/reproduction.md, "BAUV model").
 
 One module for one model (parameters, exosystem, exact sampled-data model, intersample
-response, perturbed copies): about 570 lines, most of them the thesis's equations in docstrings.
-The batched maps of many perturbed plants live in :mod:`auv_envs.models.bauv_batched`.
+response, perturbed copies): about 560 lines, most of them the thesis's equations in docstrings.
+The batched maps of many perturbed plants live in :mod:`auv_envs.models.bauv_batched`, the wave
+disturbance (one harmonic, Remark 2, or a sum of them, e.g. from a spectrum) in
+:mod:`auv_envs.models.waves` (re-exported here).
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ import scipy.linalg
 import scipy.signal
 
 from auv_envs.models.uncertainty import check_uncertainty, factors_from_uniforms
+from auv_envs.models.waves import Wave, WaveDisturbance, wave_harmonics
 
 __all__ = [
     "HYDRODYNAMIC_COEFFICIENTS",
     "FIN_VECTORS",
     "PLANT_FACTOR_NAMES",
     "BAUVParameters",
+    "Wave",
     "WaveDisturbance",
     "SampledDataModel",
     "IntersampleResponse",
@@ -165,53 +169,6 @@ def _scalar_field_names() -> tuple[str, ...]:
     return tuple(f.name for f in fields(BAUVParameters) if f.name not in FIN_VECTORS)
 
 
-@dataclass(frozen=True)
-class WaveDisturbance:
-    """Periodic lateral wave force and yaw moment (thesis Remark 2, section 6.3).
-
-    ``F_w(t) = force_amplitude * sin(2 pi frequency t + force_phase)`` [N] and
-    ``M_w(t) = moment_amplitude * sin(2 pi frequency t + moment_phase)`` [N m], added to the
-    net fin force and moment. When ``frequency`` is a multiple of the fin frequency its
-    sampled effect is a constant disturbance vector (what the servoregulator of ch. 6 rejects).
-    """
-
-    force_amplitude: float = 0.0
-    moment_amplitude: float = 0.0
-    frequency: float = 8.0
-    force_phase: float = 0.0
-    moment_phase: float = 0.0
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            if not math.isfinite(getattr(self, f.name)):
-                raise ValueError(f"wave {f.name} must be finite, got {getattr(self, f.name)!r}")
-        if self.frequency <= 0:
-            raise ValueError(f"wave frequency must be > 0 Hz, got {self.frequency}")
-
-    def force_moment(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-        """Wave force [N] and moment [N m] at time(s) ``t`` [s]."""
-        wt = 2.0 * np.pi * self.frequency * np.asarray(t, dtype=float)
-        return (
-            self.force_amplitude * np.sin(wt + self.force_phase),
-            self.moment_amplitude * np.sin(wt + self.moment_phase),
-        )
-
-    def input_matrix(self) -> np.ndarray:
-        """2x2 matrix ``W`` with ``(F_w, M_w) = W @ (sin wt, cos wt)``."""
-        return np.array(
-            [
-                [
-                    self.force_amplitude * math.cos(self.force_phase),
-                    self.force_amplitude * math.sin(self.force_phase),
-                ],
-                [
-                    self.moment_amplitude * math.cos(self.moment_phase),
-                    self.moment_amplitude * math.sin(self.moment_phase),
-                ],
-            ]
-        )
-
-
 def continuous_matrices(params: BAUVParameters) -> tuple[np.ndarray, np.ndarray]:
     """Matrices ``A`` (3x3) and ``B_v`` (3x2) of the linearized yaw dynamics (2.8)-(2.9).
 
@@ -289,28 +246,33 @@ def fin_force_moment(
     return net_fin_load(f_y, m_y, params.fin_offset, params.n_fins)
 
 
-def _augmented_generator(params: BAUVParameters, wave: WaveDisturbance | None) -> np.ndarray:
+def _augmented_generator(params: BAUVParameters, wave: Wave | None) -> np.ndarray:
     """Generator of the plant augmented with the exosystems of phi, beta*phi and the wave.
 
     Augmented state ``(x, phi, beta phi, s)`` with ``s = (sin w_w t, cos w_w t)``: since beta
     is constant over a decision interval, ``beta phi`` obeys the same exosystem as ``phi``,
-    so one matrix exponential gives the exact response (4.5) without quadrature.
+    so one matrix exponential gives the exact response (4.5) without quadrature. A sum of K
+    harmonics has one such oscillator each, ``s = (sin w_1 t, cos w_1 t, ..., sin w_K t,
+    cos w_K t)`` (superposition: the plant is linear in the disturbance); without a wave ``s``
+    keeps two (unused) states.
     """
     A, B_v = continuous_matrices(params)
     G_c, G_v = fin_input_matrices(params, B_v)
     S = harmonic_generator(params.fin_frequency, params.n_harmonics)
     nh = S.shape[0]
-    n = 3 + 2 * nh + 2
+    components = wave_harmonics(wave)
+    n = 3 + 2 * nh + 2 * max(1, len(components))
     Z = np.zeros((n, n))
     Z[:3, :3] = A
     Z[:3, 3 : 3 + nh] = G_c
     Z[:3, 3 + nh : 3 + 2 * nh] = G_v
     Z[3 : 3 + nh, 3 : 3 + nh] = S
     Z[3 + nh : 3 + 2 * nh, 3 + nh : 3 + 2 * nh] = S
-    if wave is not None:
-        ww = 2.0 * np.pi * wave.frequency
-        Z[:3, -2:] = B_v @ wave.input_matrix()
-        Z[-2:, -2:] = [[0.0, ww], [-ww, 0.0]]
+    for j, component in enumerate(components):
+        c = 3 + 2 * nh + 2 * j
+        ww = 2.0 * np.pi * component.frequency
+        Z[:3, c : c + 2] = B_v @ component.input_matrix()
+        Z[c : c + 2, c : c + 2] = [[0.0, ww], [-ww, 0.0]]
     return Z
 
 
@@ -319,9 +281,10 @@ class SampledDataModel:
     """Exact sampled-data model (4.6): ``x[k+1] = Ad x[k] + Bd beta_k + du (+ Ew s_k)``.
 
     ``s_k = (sin w_w kT, cos w_w kT)`` is the wave oscillator state at the sample (``Ew`` is
-    zero without waves). ``T`` is the decision interval [s]. The transfer function (4.7) from
-    beta to psi is ``gain * n(z)/d(z)``; ``numerator`` and ``denominator`` are its coefficient
-    arrays (highest power first, numerator monic times ``gain``).
+    3x2, zero without waves); for a sum of K harmonics ``Ew`` is 3x2K and ``s_k`` stacks the
+    K pairs (:func:`~auv_envs.models.waves.wave_state`). ``T`` is the decision interval [s].
+    The transfer function (4.7) from beta to psi is ``gain * n(z)/d(z)``; ``numerator`` and
+    ``denominator`` are its coefficient arrays (highest power first, numerator monic times ``gain``).
     """
 
     Ad: np.ndarray
@@ -386,7 +349,7 @@ POSITION_NODES_PER_CYCLE = 5
 
 
 def sampled_data_model(
-    params: BAUVParameters, cycles_per_decision: int = 1, wave: WaveDisturbance | None = None
+    params: BAUVParameters, cycles_per_decision: int = 1, wave: Wave | None = None
 ) -> SampledDataModel:
     """Exact discretization (4.2)-(4.6) over ``T = cycles_per_decision / f``.
 
@@ -417,14 +380,15 @@ def harmonics_at_zero(n_harmonics: int) -> np.ndarray:
 
 
 def affine_map(E: np.ndarray, n_harmonics: int) -> tuple[np.ndarray, ...]:
-    """Split an augmented transition matrix into (Ad, Bd, du, Ew) for phi(t0) = phi(0)."""
+    """Split an augmented transition matrix into (Ad, Bd, du, Ew) for phi(t0) = phi(0); ``Ew`` is
+    the rows of x on the wave oscillators (every column after the fin exosystems)."""
     nh = 2 * n_harmonics + 1
     phi0 = harmonics_at_zero(n_harmonics)
     return (
         E[:3, :3].copy(),
         E[:3, 3 + nh : 3 + 2 * nh] @ phi0,
         E[:3, 3 : 3 + nh] @ phi0,
-        E[:3, -2:].copy(),
+        E[:3, 3 + 2 * nh :].copy(),
     )
 
 
@@ -440,10 +404,10 @@ class IntersampleResponse:
 
 @lru_cache(maxsize=64)
 def _intersample_propagators(
-    params: BAUVParameters, wave: WaveDisturbance | None, T: float, n_points: int
+    params: BAUVParameters, wave: tuple[WaveDisturbance, ...], T: float, n_points: int
 ) -> np.ndarray:
     """Rows 0-2 of ``expm(Z tau_j)`` for ``n_points`` equispaced ``tau_j`` in ``[0, T]``: (n_points, 3, dim)."""
-    Z = _augmented_generator(params, wave)
+    Z = _augmented_generator(params, wave or None)  # () is no wave
     out = np.array([scipy.linalg.expm(Z * tau)[:3] for tau in np.linspace(0.0, T, n_points)])
     out.setflags(write=False)
     return out
@@ -456,7 +420,7 @@ def intersample_response(
     t0: float,
     T: float,
     n_points: int = 33,
-    wave: WaveDisturbance | None = None,
+    wave: Wave | None = None,
 ) -> IntersampleResponse:
     """Exact states, net fin force and moment at ``n_points`` equispaced times in ``[t0, t0+T]``.
 
@@ -466,21 +430,22 @@ def intersample_response(
     """
     if n_points < 2:
         raise ValueError(f"n_points must be >= 2, got {n_points}")
-    propagators = _intersample_propagators(params, wave, float(T), int(n_points))
+    components = wave_harmonics(wave)
+    propagators = _intersample_propagators(params, components, float(T), int(n_points))
     nh = 2 * params.n_harmonics + 1
     z0 = np.zeros(propagators.shape[2])
     z0[:3] = x0
     phi0 = harmonic_basis(t0, params.fin_frequency, params.n_harmonics)
     z0[3 : 3 + nh] = phi0
     z0[3 + nh : 3 + 2 * nh] = beta * phi0
-    if wave is not None:
-        ww = 2.0 * np.pi * wave.frequency * t0
-        z0[-2:] = (math.sin(ww), math.cos(ww))
+    for j, component in enumerate(components):
+        ww = 2.0 * np.pi * component.frequency * t0
+        z0[3 + 2 * nh + 2 * j : 5 + 2 * nh + 2 * j] = (math.sin(ww), math.cos(ww))
     xs = propagators @ z0
     t = t0 + np.linspace(0.0, T, n_points)
     force, moment = fin_force_moment(t, beta, params)
-    if wave is not None:
-        fw, mw = wave.force_moment(t)
+    for component in components:
+        fw, mw = component.force_moment(t)
         force, moment = force + fw, moment + mw
     return IntersampleResponse(t, xs, force, moment)
 
@@ -536,6 +501,8 @@ def plant_factors_from_uniforms(uncertainty: float, u: np.ndarray) -> dict[str, 
 class BAUVYawModel:
     """A BAUV yaw plant: parameters, decision interval and optional wave, with cached maps.
 
+    ``wave``: None, a :class:`WaveDisturbance` or a list/tuple of them (their sum, kept as a tuple).
+
     This is what ``env.unwrapped.nominal_model`` returns. Methods:
     :meth:`continuous`, :meth:`sampled_data`, :meth:`intersample`.
     """
@@ -544,13 +511,14 @@ class BAUVYawModel:
         self,
         params: BAUVParameters | None = None,
         cycles_per_decision: int = 1,
-        wave: WaveDisturbance | None = None,
+        wave: Wave | list[WaveDisturbance] | None = None,
     ) -> None:
         self.params = params if params is not None else BAUVParameters()
         if int(cycles_per_decision) != cycles_per_decision or cycles_per_decision < 1:
             raise ValueError(f"cycles_per_decision must be a positive integer, got {cycles_per_decision!r}")
         self.cycles_per_decision = int(cycles_per_decision)
-        self.wave = wave
+        components = wave_harmonics(wave)  # checked here, not at the first use
+        self.wave: Wave | None = wave if wave is None or isinstance(wave, WaveDisturbance) else components
         self._sampled: SampledDataModel | None = None
 
     @property

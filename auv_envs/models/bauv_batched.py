@@ -20,10 +20,11 @@ from auv_envs.models.bauv import (
     PLANT_FACTOR_NAMES,
     POSITION_NODES_PER_CYCLE,
     BAUVParameters,
-    WaveDisturbance,
+    Wave,
     net_fin_load,
     perturb_parameters,
     sampled_data_model,
+    wave_harmonics,
 )
 
 __all__ = ["SYLVESTER_SEPARATION", "BatchedNodeMaps", "batched_node_maps", "perturbed_parameter_arrays"]
@@ -42,7 +43,7 @@ class BatchedNodeMaps:
     Ad: np.ndarray  # (m, N, 3, 3)
     Bd: np.ndarray  # (m, N, 3)
     du: np.ndarray  # (m, N, 3)
-    Ew: np.ndarray  # (m, N, 3, 2)
+    Ew: np.ndarray  # (m, N, 3, 2K) for K wave harmonics, (m, N, 3, 2) zeros without a wave
     fallback_rows: tuple[int, ...] = ()
 
 
@@ -73,7 +74,7 @@ def batched_node_maps(
     params: BAUVParameters,
     factors: np.ndarray,
     cycles_per_decision: int = 1,
-    wave: WaveDisturbance | None = None,
+    wave: Wave | None = None,
 ) -> BatchedNodeMaps:
     """The maps of :func:`sampled_data_model` (samples and position nodes) for ``m`` perturbed
     copies of ``params`` at once: row ``i`` of ``factors`` (shape ``(m, 12)``, columns in
@@ -81,7 +82,7 @@ def batched_node_maps(
 
     The same exact discretization, by the structure of the augmented generator instead of one
     23x23 ``expm`` per plant: its exosystem is a constant plus rotation blocks ``R_b`` (fin
-    harmonics ``k w``, wave ``w_w``), so the response to block ``b`` is
+    harmonics ``k w``, each wave harmonic's ``w_w``), so the response to block ``b`` is
     ``Y_b e^{R_b tau} - e^{A tau} Y_b`` with ``A Y_b - Y_b R_b = -F_b`` (a Sylvester equation,
     which the structure of ``A`` reduces to a 2x2 complex solve, for all plants and blocks at
     once), and the constant input's is ``int_0^tau e^{A s} ds g_0`` (from a batched 5x5 Taylor
@@ -139,13 +140,14 @@ def batched_node_maps(
     # A = [[a, 0], [(0, 1), 0]] (psidot = r) makes that a 2x2 complex solve and one division.
     w = 2.0 * np.pi * p.fin_frequency
     n_h = p.n_harmonics
-    omegas = np.array([k * w for k in range(1, n_h + 1)] + ([2.0 * np.pi * wave.frequency] if wave is not None else []))
+    components = wave_harmonics(wave)  # one rotation block each (superposition)
+    omegas = np.array([k * w for k in range(1, n_h + 1)] + [2.0 * np.pi * c.frequency for c in components])
     f = np.zeros((m, len(omegas), 3, 2), dtype=complex)  # per block and input (fin c, fin v; wave)
     f[:, :n_h, :, 0] = (G_c[:, :, 1::2] + 1j * G_c[:, :, 2::2]).transpose(0, 2, 1)
     f[:, :n_h, :, 1] = (G_v[:, :, 1::2] + 1j * G_v[:, :, 2::2]).transpose(0, 2, 1)
-    if wave is not None:
-        F_w = B_v @ wave.input_matrix()  # (m, 3, 2): the wave's (sin, cos) columns
-        f[:, -1, :, 0] = F_w[:, :, 0] + 1j * F_w[:, :, 1]
+    for j, component in enumerate(components):
+        F_w = B_v @ component.input_matrix()  # (m, 3, 2): the harmonic's (sin, cos) columns
+        f[:, n_h + j, :, 0] = F_w[:, :, 0] + 1j * F_w[:, :, 1]
     iw = (1j * omegas)[None, :, None]  # (1, blocks, 1)
     a00, a01, a10, a11 = (A[:, i, j][:, None, None] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
     r0, r1, r2 = -f[:, :, 0], -f[:, :, 1], -f[:, :, 2]
@@ -165,11 +167,14 @@ def batched_node_maps(
     du += forced[..., 0]
     Bd += forced[..., 1]
     Ew = np.zeros((m, N, 3, 2))
-    if wave is not None:  # X_w(tau) = Y_w e^{R tau} - e^{A tau} Y_w, e^{R tau} = [[c, s], [-s, c]]
-        Y_w = np.stack((Y[:, -1, :3, 0], Y[:, -1, 3:, 0]), axis=-1)  # (m, 3, 2)
-        ct, st = np.cos(omegas[-1] * tau), np.sin(omegas[-1] * tau)
+    columns = []
+    for b in range(n_h, len(omegas)):  # X_w(tau) = Y_w e^{R tau} - e^{A tau} Y_w, e^{R tau} = [[c, s], [-s, c]]
+        Y_w = np.stack((Y[:, b, :3, 0], Y[:, b, 3:, 0]), axis=-1)  # (m, 3, 2)
+        ct, st = np.cos(omegas[b] * tau), np.sin(omegas[b] * tau)
         rotation = np.stack((np.stack((ct, st), -1), np.stack((-st, ct), -1)), -2)  # (N, 2, 2)
-        Ew = Y_w[:, None] @ rotation - Ad @ Y_w[:, None]
+        columns.append(Y_w[:, None] @ rotation - Ad @ Y_w[:, None])
+    if columns:
+        Ew = columns[0] if len(columns) == 1 else np.concatenate(columns, axis=-1)
 
     # Plants too close to a resonance: the matrix exponential instead (see the docstring). The
     # eigenvalues of A are 0 (psi) and those of its (v, r) block, from the 2x2 formula.

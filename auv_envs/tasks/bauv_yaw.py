@@ -251,10 +251,11 @@ OBSERVATION_ROWS = {"state": slice(V, REF + 1), "output": slice(PSI, REF + 1)}
 class PlantMaps:
     """The exact sampled-data maps of ``m`` true plants in the layout of the fused step product.
 
-    ``P`` (m, 2N+1, 8) and ``W`` (m, 2N+1, 2): rows are the heading at the N position nodes
+    ``P`` (m, 2N+1, 8) and ``W`` (m, 2N+1, 2K): rows are the heading at the N position nodes
     ``kT + jT/N`` (j = 1..N, the last is the next sample), the sway speed at the same nodes and
     the next yaw rate; ``P`` acts on the rows of the state matrix z (the maps (4.6) on
-    ``(v, r, psi, beta, 1)``), ``W`` on the wave oscillator ``(sin, cos)``. ``load_slope`` and
+    ``(v, r, psi, beta, 1)``), ``W`` on the wave oscillators ``(sin, cos)`` of the K wave
+    harmonics (K = 1, zeros, without a wave). ``load_slope`` and
     ``load_offset`` (m, 3): ``info``'s ``(bias_deg, force, moment) = slope * beta + offset`` (the
     cycle means of the net fin force and moment (2.5)). ``factors`` (m, 12) or None (fixed plant).
     """

@@ -21,10 +21,12 @@ bit for bit; batched products may sum in another order: rows agree to round-off.
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 import numpy as np
 
+from auv_envs.models.waves import wave_harmonics
 from auv_envs.tasks.bauv_yaw import (
     BETA,
     CMD,
@@ -70,7 +72,10 @@ class _Stepper:
             N = 1
         self.n_nodes = N
         self.U = task.nominal_model.params.U
-        self.wave_omega = 2.0 * math.pi * task.wave.frequency if task.wave is not None else 0.0
+        #: Angular frequencies [rad/s] of the wave's harmonics (empty: no wave); each adds one
+        #: (sin, cos) pair per step, on W's columns (2j, 2j + 1).
+        self.wave_omegas = tuple(2.0 * math.pi * c.frequency for c in wave_harmonics(task.wave))
+        self._omega_column = np.array(self.wave_omegas)[:, None]
         h, U = task.T / N, self.U
         self.node_weight = h
         self.half_step_start = (0.5 * h * U, 0.0)  # h e_0 / 2 at psi = v = 0
@@ -86,7 +91,7 @@ class _Stepper:
 
     def layout(self, maps: PlantMaps) -> tuple[np.ndarray, np.ndarray]:
         """``(P, W)`` of ``maps`` in the row order of the step: (m, rows, 8) on the rows of z and
-        (m, rows, 2) on the wave's (sin, cos)."""
+        (m, rows, 2K) on the wave harmonics' (sin, cos)."""
         return maps.P[:, self._rows] * self._scale, maps.W[:, self._rows] * self._scale
 
 
@@ -164,11 +169,17 @@ class BAUVYawRows(_Stepper):
             np.einsum("rkn,kn->rn", self.P, z[INPUT_ROWS], out=Y)
         else:
             np.matmul(self.P, z[INPUT_ROWS], out=Y)
-        if self.wave_omega:
-            wt = self.wave_omega * (k * self.task.T)
+        if len(self.wave_omegas) == 1:
+            wt = self.wave_omegas[0] * (k * self.task.T)
             s, c = np.sin(wt), np.cos(wt)
             W = self.W
             Y += (W[:, 0] * s + W[:, 1] * c) if self.per_row_plants else (W[:, 0:1] * s + W[:, 1:2] * c)
+        elif self.wave_omegas:  # a sum of harmonics: the (sin, cos) pairs (2K, n), one product
+            wt = self._omega_column * (k * self.task.T)
+            sc = np.empty((2 * len(wt), self.n))
+            np.sin(wt, out=sc[0::2])
+            np.cos(wt, out=sc[1::2])
+            Y += np.einsum("rjn,jn->rn", self.W, sc) if self.per_row_plants else self.W @ sc
         if self.track_position:
             G = self._G  # cos psi, sin psi at the nodes from the rows of psi/2
             cos_sin_from_half_angle(Y[N + 2 :], G[:N], G[N : 2 * N])
@@ -226,10 +237,15 @@ class BAUVYawRow(_Stepper):
         state, N = self.state, self.n_nodes
         _, v, r, psi, command, _ = state
         Y = [cv * v + cr * r + cp * psi + cb * beta + c1 for cv, cr, cp, cb, c1 in self._maps]
-        if self.wave_omega:
-            wt = self.wave_omega * (k * self.task.T)
+        if len(self.wave_omegas) == 1:
+            wt = self.wave_omegas[0] * (k * self.task.T)
             s, c = math.sin(wt), math.cos(wt)
             Y = [y + (w0 * s + w1 * c) for y, (w0, w1) in zip(Y, self._wave, strict=True)]
+        elif self.wave_omegas:  # a sum of harmonics: one (sin, cos) pair each
+            t, sc = k * self.task.T, []
+            for omega in self.wave_omegas:
+                sc += (math.sin(omega * t), math.cos(omega * t))
+            Y = [y + sum(map(operator.mul, w, sc)) for y, w in zip(Y, self._wave, strict=True)]
         if self.track_position:
             U, cos, sin = self.U, math.cos, math.sin
             x_rate = y_rate = 0.0

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -31,6 +31,9 @@ OBSERVATION_FIELDS = {
 #: Longest episode in decision steps (``duration / T``): memory and time per episode stay bounded.
 MAX_STEPS = 1_000_000
 _WAVE_FIELDS = tuple(f.name for f in dataclasses.fields(WaveDisturbance))
+#: Most harmonics in a ``wave`` sequence (each adds a (sin, cos) pair per step and two states
+#: to the augmented matrix exponential of the exact model).
+MAX_WAVE_COMPONENTS = 100
 #: The measured fields per observation mode (in the state's order, the observation's head), and
 #: the largest noise std / bias per field (SI units; small against the observation bounds' margins).
 SENSOR_FIELDS = {"state": ("v", "r", "psi"), "output": ("psi",)}
@@ -50,8 +53,10 @@ class BAUVYawConfig(EnvSettings):
     ``plant_uncertainty`` in ``[0, 1)``; ``plant_factors`` values in ``(0, 10]``;
     ``error_scale`` in ``[1e-3, 100]`` rad; ``bias_weight`` in ``[0, 1e6]``;
     ``max_heading_error`` in ``(0, 100]`` rad (so every reward is finite); wave amplitudes
-    within ``1e4`` N (N m), frequency in ``(0, 1000]`` Hz. ``command`` is normalized to a command
-    object, ``wave`` to a :class:`WaveDisturbance`, ``plant_factors`` to a dict of floats.
+    within ``1e4`` N (N m), frequency in ``(0, 1000]`` Hz, phases within ``100`` rad; a ``wave``
+    sequence (their sum) has 1 to ``MAX_WAVE_COMPONENTS`` entries (an empty one is refused: no
+    wave is ``None``). ``command`` is normalized to a command object, ``wave`` to a
+    :class:`WaveDisturbance` or a tuple of them, ``plant_factors`` to a dict of floats.
     """
 
     ENV_ID: ClassVar[str] = ENV_ID
@@ -66,7 +71,7 @@ class BAUVYawConfig(EnvSettings):
     max_bias: float = 60.0 * DEG
     plant_uncertainty: float = 0.0
     plant_factors: Mapping[str, float] | None = None
-    wave: WaveDisturbance | Mapping[str, float] | None = None
+    wave: WaveDisturbance | Mapping[str, float] | Sequence[WaveDisturbance | Mapping[str, float]] | None = None
     error_scale: float = 10.0 * DEG
     bias_weight: float = 0.1
     max_heading_error: float = 90.0 * DEG
@@ -148,20 +153,44 @@ class BAUVYawConfig(EnvSettings):
         return cls.from_scenario(scenario, **given) if scenario is not None else cls.from_kwargs(**given)
 
 
-def _wave(wave: Any) -> WaveDisturbance | None:
+def _wave(wave: Any) -> WaveDisturbance | tuple[WaveDisturbance, ...] | None:
+    """One harmonic as a WaveDisturbance; a list/tuple (their sum) as a tuple of them."""
     if wave is None or isinstance(wave, WaveDisturbance):
         return wave
-    if not isinstance(wave, Mapping):
-        raise SettingError(f"wave must be a WaveDisturbance, a dict of its fields or None; got {type(wave).__name__}")
+    if isinstance(wave, Mapping):
+        return _wave_harmonic(wave, "wave")
+    if not isinstance(wave, list | tuple):
+        raise SettingError(
+            "wave must be a WaveDisturbance, a dict of its fields, a list/tuple of those (their sum) "
+            f"or None; got {type(wave).__name__}"
+        )
+    if not 1 <= len(wave) <= MAX_WAVE_COMPONENTS:
+        raise SettingError(
+            f"wave: a sequence must have 1 to {MAX_WAVE_COMPONENTS} harmonics, got {len(wave)}"
+            + (" (no wave is wave=None)" if not wave else "")
+        )
+    components = []
+    for i, component in enumerate(wave):
+        if isinstance(component, Mapping):
+            component = _wave_harmonic(component, f"wave[{i}]")
+        elif not isinstance(component, WaveDisturbance):
+            raise SettingError(
+                f"wave[{i}] must be a WaveDisturbance or a dict of its fields, got {type(component).__name__}"
+            )
+        components.append(component)
+    return tuple(components)
+
+
+def _wave_harmonic(wave: Mapping[str, Any], where: str) -> WaveDisturbance:
     unknown = sorted(set(wave) - set(_WAVE_FIELDS), key=str)
     if unknown:
-        raise SettingError(f"unknown wave field(s) {unknown}; valid: {list(_WAVE_FIELDS)}")
+        raise SettingError(f"unknown {where} field(s) {unknown}; valid: {list(_WAVE_FIELDS)}")
     values = {}
     for name, value in wave.items():
         if name == "frequency":
-            values[name] = check_real("wave['frequency']", value, 0.0, 1000.0, low_open=True, unit="Hz")
+            values[name] = check_real(f"{where}['frequency']", value, 0.0, 1000.0, low_open=True, unit="Hz")
         elif name.endswith("amplitude"):
-            values[name] = check_real(f"wave[{name!r}]", value, -1e4, 1e4)
+            values[name] = check_real(f"{where}[{name!r}]", value, -1e4, 1e4)
         else:
-            values[name] = check_real(f"wave[{name!r}]", value, -100.0, 100.0, unit="rad")
+            values[name] = check_real(f"{where}[{name!r}]", value, -100.0, 100.0, unit="rad")
     return WaveDisturbance(**values)
