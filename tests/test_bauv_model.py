@@ -21,17 +21,21 @@ from auv_envs.models.bauv import (
     sampled_data_model,
 )
 from auv_envs.models.uncertainty import factors_from_uniforms
+from auv_envs.models.waves import wave_components, wave_state
 
 THESIS_POLES = (0.8715, 1.0000, 1.0864)
 
 
-def independent_rhs(params: BAUVParameters, beta: float, wave: WaveDisturbance | None = None):
-    """Right-hand side of (2.8) written out from the raw parameters (no model code reused)."""
+def independent_rhs(params: BAUVParameters, beta: float, wave=None):
+    """Right-hand side of (2.8) written out from the raw parameters (no model code reused).
+
+    ``wave``: None, a WaveDisturbance or a sequence of them, whose forces and moments are summed."""
     p = params
     mass = np.array([[p.m - p.Y_vdot, p.m * p.X_G - p.Y_rdot], [p.m * p.X_G - p.N_vdot, p.Iz - p.N_rdot]])
     damping = np.array([[p.Y_v * p.U, p.Y_r * p.U - p.m * p.U], [p.N_v * p.U, p.N_r * p.U - p.m * p.X_G * p.U]])
     w = 2 * np.pi * p.fin_frequency
     fa, fb, ma, mb = (np.array(v) for v in (p.f_a, p.f_b, p.m_a, p.m_b))
+    waves = () if wave is None else (wave,) if isinstance(wave, WaveDisturbance) else tuple(wave)
 
     def series(t: float, c: np.ndarray) -> float:
         total = c[0]
@@ -43,10 +47,10 @@ def independent_rhs(params: BAUVParameters, beta: float, wave: WaveDisturbance |
         fy = series(t, fa) + beta * series(t, fb)
         my = series(t, ma) + beta * series(t, mb)
         F, M = p.n_fins * fy, p.n_fins * (p.fin_offset * fy + my)
-        if wave is not None:
-            ww = 2 * np.pi * wave.frequency * t
-            F += wave.force_amplitude * np.sin(ww + wave.force_phase)
-            M += wave.moment_amplitude * np.sin(ww + wave.moment_phase)
+        for c in waves:
+            ww = 2 * np.pi * c.frequency * t
+            F += c.force_amplitude * np.sin(ww + c.force_phase)
+            M += c.moment_amplitude * np.sin(ww + c.moment_phase)
         vr_dot = np.linalg.solve(mass, damping @ x[:2] + np.array([F, M]))
         return np.array([vr_dot[0], vr_dot[1], x[1]])
 
@@ -118,6 +122,71 @@ def test_wave_disturbance_is_exact_at_any_frequency() -> None:
     exact = sd.step(x0, beta, np.array([np.sin(ww), np.cos(ww)]))
     sol = reference_solution(params, beta, x0, t0, sd.T, wave=wave)
     assert np.linalg.norm(exact - sol.y[:, -1]) <= 1e-8 * np.linalg.norm(sol.y[:, -1])
+
+
+#: A broadband wave: 5 harmonics of a Pierson-Moskowitz spectrum (0.08-0.5 Hz) plus one between
+#: the fin harmonics, at unequal amplitudes and phases.
+WAVES = wave_components(significant_height=1.5, force_per_metre=4.0, moment_per_metre=-0.6, n_components=5, seed=3)
+WAVES += (WaveDisturbance(force_amplitude=0.7, moment_amplitude=0.05, frequency=13.3, force_phase=-2.0),)
+
+
+def oscillator(waves, t: float) -> np.ndarray:
+    """(sin w_1 t, cos w_1 t, ..., sin w_K t, cos w_K t), written out."""
+    return np.concatenate([[np.sin(2 * np.pi * c.frequency * t), np.cos(2 * np.pi * c.frequency * t)] for c in waves])
+
+
+@pytest.mark.parametrize("cycles", [1, 3])
+def test_a_sum_of_harmonics_is_exact(cycles: int) -> None:
+    """Superposition: the exact map of a wave sum against a tight integration of the summed force."""
+    params = BAUVParameters(fin_offset=0.03944)
+    sd = sampled_data_model(params, cycles, wave=list(WAVES))
+    assert sd.Ew.shape == (3, 2 * len(WAVES))
+    x0, beta, t0 = np.array([0.01, -0.004, 0.2]), 0.15, 11 * sd.T
+    exact = sd.step(x0, beta, oscillator(WAVES, t0))
+    np.testing.assert_array_equal(oscillator(WAVES, t0), wave_state(WAVES, t0))
+    sol = reference_solution(params, beta, x0, t0, sd.T, wave=WAVES)
+    assert np.linalg.norm(exact - sol.y[:, -1]) <= 1e-10 * np.linalg.norm(sol.y[:, -1])
+    # The sum's map is the sum of the harmonics' maps, and each one's is the single-wave map.
+    single = [sampled_data_model(params, cycles, wave=c).Ew for c in WAVES]
+    np.testing.assert_allclose(sd.Ew, np.concatenate(single, axis=1), rtol=1e-12, atol=1e-15)
+    # And the intersample states and loads (exact at every point) against the same integration.
+    model = BAUVYawModel(params, cycles, list(WAVES))
+    assert model.wave == WAVES
+    resp = model.intersample(x0, beta, t0, n_points=9)
+    sol = reference_solution(params, beta, x0, t0, sd.T, t_eval=resp.t, wave=WAVES)
+    assert np.all(np.linalg.norm(resp.x - sol.y.T, axis=1) <= 1e-10 * np.linalg.norm(sol.y.T, axis=1))
+    fins = fin_force_moment(resp.t, beta, params)
+    force = sum(c.force_amplitude * np.sin(2 * np.pi * c.frequency * resp.t + c.force_phase) for c in WAVES)
+    np.testing.assert_allclose(resp.force, fins[0] + force, rtol=1e-12, atol=1e-12)
+
+
+def test_a_one_harmonic_sequence_is_the_single_wave_bit_for_bit() -> None:
+    params, wave = BAUVParameters(), WAVES[0]
+    one, single = sampled_data_model(params, 2, [wave]), sampled_data_model(params, 2, wave)
+    for a, b in zip([one.Ad, one.Bd, one.du, one.Ew], [single.Ad, single.Bd, single.du, single.Ew], strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(one.node_maps, single.node_maps, strict=True):
+        for u, v in zip(a, b, strict=True):
+            np.testing.assert_array_equal(u, v)
+    factors = perturbed_factors(3, seed=5)
+    one, single = (bauv_batched.batched_node_maps(params, factors, 1, w) for w in ((wave,), wave))
+    for name in ("Ad", "Bd", "du", "Ew"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(single, name), err_msg=name)
+
+
+@pytest.mark.parametrize(
+    ("wave", "error", "match"),
+    [
+        ([], ValueError, "empty sequence"),
+        ((WAVES[0], {"frequency": 1.0}), TypeError, r"wave\[1\] must be a WaveDisturbance"),
+        (np.array([1.0]), TypeError, "wave must be"),
+    ],
+)
+def test_bad_wave_sequences_are_refused(wave, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        BAUVYawModel(wave=wave)
+    with pytest.raises(error, match=match):
+        sampled_data_model(BAUVParameters(), wave=wave)
 
 
 def test_bd_equals_quadrature_of_4_5() -> None:
@@ -283,37 +352,39 @@ def map_pairs(maps, params: BAUVParameters, factors: np.ndarray, cycles: int, wa
 
 
 @pytest.mark.parametrize("cycles", [1, 3])
-@pytest.mark.parametrize("wave", [None, WAVE])
+@pytest.mark.parametrize("wave", [None, WAVE, WAVES])
 def test_batched_node_maps_equal_the_matrix_exponential(cycles: int, wave) -> None:
     params, factors = BAUVParameters(), perturbed_factors(12, seed=cycles)
     maps = bauv_batched.batched_node_maps(params, factors, cycles, wave)
-    assert maps.Ad.shape == (12, 5 * cycles, 3, 3) and maps.Ew.shape == (12, 5 * cycles, 3, 2)
+    n_wave = 2 * len(wave) if isinstance(wave, tuple) else 2
+    assert maps.Ad.shape == (12, 5 * cycles, 3, 3) and maps.Ew.shape == (12, 5 * cycles, 3, n_wave)
     assert maps.fallback_rows == ()
     for got, want, where in map_pairs(maps, params, factors, cycles, wave):
         assert np.abs(got - want).max() <= 1e-12 * max(np.abs(want).max(), 1e-300), where
 
 
-def test_batched_node_maps_match_solve_ivp_at_the_nodes() -> None:
-    """Independent check: the states at the position nodes of a perturbed plant with a wave."""
+@pytest.mark.parametrize(("wave", "rtol"), [(WAVE, 1e-8), (WAVES, 1e-10)])
+def test_batched_node_maps_match_solve_ivp_at_the_nodes(wave, rtol: float) -> None:
+    """Independent check: the states at the position nodes of a perturbed plant with a wave (sum)."""
     params, factors = BAUVParameters(), perturbed_factors(1, seed=7)
     true = perturb_parameters(params, dict(zip(PLANT_FACTOR_NAMES, factors[0], strict=True)))
-    maps = bauv_batched.batched_node_maps(params, factors, 1, WAVE)
+    maps = bauv_batched.batched_node_maps(params, factors, 1, wave)
     T, x0, beta, t0 = 1 / 8, np.array([0.02, -0.01, 0.3]), 0.25, 3 / 8
     tau = np.arange(1, 6) * T / 5
-    sol = reference_solution(true, beta, x0, t0, T, t_eval=t0 + tau, wave=WAVE)
-    ww = 2 * np.pi * WAVE.frequency * t0
-    s0 = np.array([np.sin(ww), np.cos(ww)])
+    sol = reference_solution(true, beta, x0, t0, T, t_eval=t0 + tau, wave=wave)
+    s0 = oscillator(wave if isinstance(wave, tuple) else (wave,), t0)
     for j in range(5):
         x = maps.Ad[0, j] @ x0 + maps.Bd[0, j] * beta + maps.du[0, j] + maps.Ew[0, j] @ s0
-        assert np.linalg.norm(x - sol.y[:, j]) <= 1e-8 * np.linalg.norm(sol.y[:, j]), j
+        assert np.linalg.norm(x - sol.y[:, j]) <= rtol * np.linalg.norm(sol.y[:, j]), j
 
 
-def test_batched_node_maps_fall_back_to_expm_near_resonance(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("wave", [WAVE, WAVES])
+def test_batched_node_maps_fall_back_to_expm_near_resonance(monkeypatch: pytest.MonkeyPatch, wave) -> None:
     params, factors = BAUVParameters(), perturbed_factors(3, seed=3)
     monkeypatch.setattr(bauv_batched, "SYLVESTER_SEPARATION", np.inf)  # every plant counts as resonant
-    maps = bauv_batched.batched_node_maps(params, factors, 1, WAVE)
+    maps = bauv_batched.batched_node_maps(params, factors, 1, wave)
     assert maps.fallback_rows == (0, 1, 2)
-    for got, want, where in map_pairs(maps, params, factors, 1, WAVE):
+    for got, want, where in map_pairs(maps, params, factors, 1, wave):
         np.testing.assert_array_equal(got, want, err_msg=str(where))
 
 

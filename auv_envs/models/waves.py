@@ -145,8 +145,9 @@ def wave_components(
     Sum-of-harmonics realisation (Fossen 2011, section 8.2): equal frequency spacing over
     ``frequency_range = (f_lo, f_hi)`` [Hz], ``dw = 2 pi (f_hi - f_lo) / K``, the midpoints
     ``w_k = 2 pi f_lo + (k - 1/2) dw``, wave-elevation amplitudes ``a_k = sqrt(2 S(w_k) dw)`` [m]
-    and phases ``eps_k`` uniform in ``[0, 2 pi)`` from ``np.random.default_rng(seed)``. The
-    realisation repeats after ``2 pi / dw`` s (equal spacing); more components, longer period.
+    and phases ``eps_k`` uniform in ``[0, 2 pi)`` from ``np.random.default_rng(seed)``. With
+    equal spacing the envelope of the sum repeats after ``2 pi / dw`` s: use enough components
+    for that to exceed the episode (Fossen's caveat; more components, longer period).
 
     ``spectrum``: ``"pierson-moskowitz"`` (:func:`pierson_moskowitz`, needs
     ``significant_height`` [m]; default range ``0.5 w_0 .. 3 w_0`` around its modal frequency
