@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -11,9 +12,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import scipy.integrate
+from test_bauv_model import independent_rhs
 
 import auv_envs  # noqa: F401  (registers the environments)
 from auv_envs.envs.bauv_yaw import BAUVYawEnv
+from auv_envs.models.waves import WaveDisturbance, wave_components
 from auv_envs.references import COMMAND_KINDS, RandomCommand, SetPoint, Sinusoid, Turn
 from auv_envs.scenarios import scenario_names
 from auv_envs.tasks.bauv_yaw import BAUVYawConfig, BAUVYawTask, step_outcome
@@ -320,6 +323,50 @@ def test_wave_at_fin_frequency_is_a_constant_sampled_disturbance() -> None:
     assert second_difference.shape == (8,)
 
 
+def broadband_wave() -> tuple[WaveDisturbance, ...]:
+    """Five Pierson-Moskowitz harmonics (0.1-0.6 Hz) and one between the fin harmonics."""
+    waves = wave_components(significant_height=1.0, force_per_metre=6.0, moment_per_metre=0.8, n_components=5, seed=2)
+    return waves + (WaveDisturbance(1.0, 0.1, 11.0, 0.4, -0.3),)
+
+
+@pytest.mark.parametrize("kwargs", [{"scenario": "ch4-A1"}, {"scenario": "ch6-A1", "plant_uncertainty": 0.4}])
+def test_a_broadband_wave_is_exact_over_an_episode(kwargs: dict) -> None:
+    """The env's states with a sum of wave harmonics (given as dicts) against a tight integration
+    of the continuous model (2.8) with the summed wave force and moment, interval by interval."""
+    waves = broadband_wave()
+    env = BAUVYawEnv(wave=[dataclasses.asdict(c) for c in waves], **kwargs)
+    assert env.wave == waves
+    actions = 0.03 * np.sin(np.arange(40) * 0.4)
+    out = run(env, actions, seed=5)
+    assert len(out) == 41, "the episode must not end early for this comparison"
+    params, T = env.true_model.params, env.T
+    x = np.zeros(3)
+    for k, a in enumerate(actions):
+        beta = float(np.float32(a)) * env.max_bias
+        sol = scipy.integrate.solve_ivp(
+            independent_rhs(params, beta, waves), (k * T, (k + 1) * T), x, method="DOP853", rtol=1e-13, atol=1e-15
+        )
+        x = sol.y[:, -1]
+        info = out[k + 1][4]
+        got = np.array([info["v"], info["yaw_rate"], info["psi"]])
+        assert np.linalg.norm(got - x) <= 1e-10 * np.linalg.norm(x), k
+    # The wave moves the vehicle well beyond round-off: the comparison is not of two calm runs.
+    calm = run(BAUVYawEnv(**kwargs), actions, seed=5)[-1][4]
+    assert abs(calm["psi"] - out[-1][4]["psi"]) > 1e-3
+
+
+def test_a_one_harmonic_wave_sequence_is_the_single_wave_bit_for_bit() -> None:
+    wave = {"force_amplitude": 2.0, "moment_amplitude": 0.3, "frequency": 1.3, "force_phase": 0.2}
+    actions = 0.2 * np.cos(np.arange(30) * 0.3)
+    for kwargs in ({}, {"plant_uncertainty": 0.3, "observation": "output"}):
+        single = run(gym.make("BAUVYaw-v0", wave=wave, duration=2.0, **kwargs), actions, seed=1)
+        one = run(gym.make("BAUVYaw-v0", wave=[wave], duration=2.0, **kwargs), actions, seed=1)
+        assert len(one) == len(single)
+        for a, b in zip(one, single, strict=True):
+            np.testing.assert_array_equal(a[0], b[0])
+            assert a[1:4] == b[1:4] and a[4] == b[4]
+
+
 def test_last_interval_is_consistent_with_the_step() -> None:
     env = BAUVYawEnv(scenario="ch4-A1")
     env.reset(seed=0)
@@ -435,6 +482,12 @@ def test_config_defaults_are_the_registered_keywords_and_scenarios_resolve_once(
         ({"wave": {"frequency": math.inf}}, r"wave\['frequency'\]"),
         ({"wave": {"speed": 1.0}}, "unknown wave field"),
         ({"wave": 3.0}, "wave must be"),
+        ({"wave": np.array([1.0, 2.0])}, "wave must be"),
+        ({"wave": []}, r"wave: a sequence must have 1 to 100 harmonics, got 0 \(no wave is wave=None\)"),
+        ({"wave": [{"frequency": 1.0}] * 101}, "1 to 100 harmonics, got 101"),
+        ({"wave": [{"frequency": 1.0}, {"frequency": -2.0}]}, r"wave\[1\]\['frequency'\] must be .*\(0, 1000\]"),
+        ({"wave": [{"force_amplitude": 1.0}, 3.0]}, r"wave\[1\] must be a WaveDisturbance or a dict"),
+        ({"wave": ({"phase": 1.0},)}, r"unknown wave\[0\] field\(s\) \['phase'\]"),
         ({"parameters": {"U": 0.7}}, "parameters must be a BAUVParameters"),
         ({"observation": 1}, "observation must be one of"),
     ],

@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 import auv_envs  # noqa: F401  (registers the environments)
 import baselines
 from auv_envs import references, scenarios
+from auv_envs.models.waves import wave_components
 from auv_envs.references import SetPoint, Sinusoid, Turn
 from auv_envs.units import DEG
 from auv_envs.vector import BAUVYawVectorEnv, DivePlaneVectorEnv
@@ -17,6 +18,9 @@ from auv_envs.vector import common as vector_common
 
 N = 4
 RTOL, ATOL = 1e-12, 1e-12  # floating-point round-off (batched matrix products)
+#: Four harmonics of a Pierson-Moskowitz spectrum and one off the fin harmonics (as a dict).
+BROADBAND = wave_components(significant_height=1.0, force_per_metre=8.0, moment_per_metre=1.0, n_components=4, seed=0)
+BROADBAND += ({"force_amplitude": 1.0, "moment_amplitude": 0.2, "frequency": 5.5, "moment_phase": 1.0},)
 
 
 def assert_info_row(vec_info: dict, i: int, info: dict, where: str) -> None:
@@ -83,6 +87,9 @@ def random_actions(n_steps: int, scale: float | np.ndarray, seed: int = 0) -> li
             "BAUVYaw-v0",
             {"plant_uncertainty": 0.5, "wave": {"moment_amplitude": 0.2, "frequency": 1.3}, "duration": 2.5},
         ),
+        # a broadband wave (a sum of harmonics), on the fixed plant and on drawn plants
+        ("BAUVYaw-v0", {"duration": 2.0, "wave": BROADBAND}),
+        ("BAUVYaw-v0", {"plant_uncertainty": 0.5, "wave": list(BROADBAND), "duration": 2.5}),
         # random plants, speeds and depth commands per row and episode
         ("DivePlane-v0", {"plant_uncertainty": 0.3, "speed": (1.0, 2.5), "duration": 3.0, "max_depth_error": 0.5}),
         ("DivePlane-v0", {"scenario": "ch3-A3", "duration": 2.0}),
