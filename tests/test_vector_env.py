@@ -567,3 +567,25 @@ def test_bauv_vector_seed_requests_are_validated_before_any_row_is_reseeded() ->
     # numpy integers are seeds, as for the single env.
     np.testing.assert_array_equal(venv.reset(seed=np.int64(9))[0], twin.reset(seed=9)[0])
     np.testing.assert_array_equal(venv.reset(seed=list(np.arange(4)))[0], twin.reset(seed=[0, 1, 2, 3])[0])
+
+
+def test_a_broadband_wave_is_the_same_with_and_without_the_oscillator_table(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A wave sum's (sin, cos) pairs are read from a per-step table (short episodes) or evaluated at
+    every step (long ones): the same trajectories, single and vector, to round-off."""
+    from auv_envs.tasks import bauv_yaw_rows
+
+    kwargs = {"duration": 3.0, "wave": BROADBAND, "plant_uncertainty": 0.2}
+    actions = random_actions(20, 0.3, seed=3)  # within the 24 steps of the episode
+
+    def rollout() -> list[np.ndarray]:
+        venv, single = BAUVYawVectorEnv(N, **kwargs), gym.make("BAUVYaw-v0", **kwargs)
+        out = [venv.reset(seed=8)[0], single.reset(seed=8)[0]]
+        for a in actions:
+            out += [venv.step(a)[4]["psi"], np.array(single.step(a[0])[4]["psi"])]
+        assert (venv.unwrapped._rows.wave_table is None) == (bauv_yaw_rows.WAVE_TABLE_ENTRIES == 0)
+        return out
+
+    with_table = rollout()
+    monkeypatch.setattr(bauv_yaw_rows, "WAVE_TABLE_ENTRIES", 0)
+    for got, want in zip(rollout(), with_table, strict=True):
+        np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL)

@@ -45,7 +45,11 @@ from auv_envs.tasks.bauv_yaw import (
 )
 from auv_envs.trig import cos_sin_from_half_angle
 
-__all__ = ["BAUVYawRow", "BAUVYawRows", "position_rate"]
+__all__ = ["WAVE_TABLE_ENTRIES", "BAUVYawRow", "BAUVYawRows", "position_rate"]
+
+#: Most entries (2K x n_steps) of the table of a wave sum's oscillator states per step (beyond
+#: it, e.g. very long episodes, the sines and cosines are evaluated at every step).
+WAVE_TABLE_ENTRIES = 2**19
 
 
 def position_rate(U: float, cos: Any, sin: Any, v_cos: Any, v_sin: Any) -> tuple[Any, Any]:
@@ -76,6 +80,11 @@ class _Stepper:
         #: (sin, cos) pair per step, on W's columns (2j, 2j + 1).
         self.wave_omegas = tuple(2.0 * math.pi * c.frequency for c in wave_harmonics(task.wave))
         self._omega_column = np.array(self.wave_omegas)[:, None]
+        #: A sum of harmonics: their (sin, cos) pairs at every step k of an episode, (2K, n_steps),
+        #: read by k instead of 2K sines per row and step (None: one harmonic, or the table is too long).
+        self.wave_table: np.ndarray | None = None
+        if len(self.wave_omegas) > 1 and 2 * len(self.wave_omegas) * task.n_steps <= WAVE_TABLE_ENTRIES:
+            self.wave_table = self.wave_oscillators(np.arange(task.n_steps))
         h, U = task.T / N, self.U
         self.node_weight = h
         self.half_step_start = (0.5 * h * U, 0.0)  # h e_0 / 2 at psi = v = 0
@@ -88,6 +97,14 @@ class _Stepper:
             M[2:, (b + 1) * N - 1] = -0.5 * h * K[:, b]
         self.weights = M
         self.fixed = fixed
+
+    def wave_oscillators(self, k: np.ndarray) -> np.ndarray:
+        """(2K, len(k)): ``(sin w_j kT, cos w_j kT)`` of the K harmonics (rows 2j, 2j + 1) at steps ``k``."""
+        wt = self._omega_column * (k * self.task.T)
+        out = np.empty((2 * len(wt), len(k)))
+        np.sin(wt, out=out[0::2])
+        np.cos(wt, out=out[1::2])
+        return out
 
     def layout(self, maps: PlantMaps) -> tuple[np.ndarray, np.ndarray]:
         """``(P, W)`` of ``maps`` in the row order of the step: (m, rows, 8) on the rows of z and
@@ -175,10 +192,7 @@ class BAUVYawRows(_Stepper):
             W = self.W
             Y += (W[:, 0] * s + W[:, 1] * c) if self.per_row_plants else (W[:, 0:1] * s + W[:, 1:2] * c)
         elif self.wave_omegas:  # a sum of harmonics: the (sin, cos) pairs (2K, n), one product
-            wt = self._omega_column * (k * self.task.T)
-            sc = np.empty((2 * len(wt), self.n))
-            np.sin(wt, out=sc[0::2])
-            np.cos(wt, out=sc[1::2])
+            sc = self.wave_oscillators(k) if self.wave_table is None else self.wave_table.take(k, axis=1)
             Y += np.einsum("rjn,jn->rn", self.W, sc) if self.per_row_plants else self.W @ sc
         if self.track_position:
             G = self._G  # cos psi, sin psi at the nodes from the rows of psi/2
@@ -216,6 +230,8 @@ class BAUVYawRow(_Stepper):
     def __init__(self, task: BAUVYawTask, *, track_position: bool = True) -> None:
         super().__init__(task, track_position, half_headings=False)
         self._first = len(self.STATE) - len(task.observation_fields)  # the observation is the state's tail
+        table = self.wave_table
+        self._wave_steps = [tuple(column) for column in table.T.tolist()] if table is not None else None  # per k
         self.set_plant(self.fixed)
         self.start(0.0)
 
@@ -242,9 +258,12 @@ class BAUVYawRow(_Stepper):
             s, c = math.sin(wt), math.cos(wt)
             Y = [y + (w0 * s + w1 * c) for y, (w0, w1) in zip(Y, self._wave, strict=True)]
         elif self.wave_omegas:  # a sum of harmonics: one (sin, cos) pair each
-            t, sc = k * self.task.T, []
-            for omega in self.wave_omegas:
-                sc += (math.sin(omega * t), math.cos(omega * t))
+            if self._wave_steps is not None:
+                sc = self._wave_steps[k]
+            else:
+                t, sc = k * self.task.T, []
+                for omega in self.wave_omegas:
+                    sc += (math.sin(omega * t), math.cos(omega * t))
             Y = [y + sum(map(operator.mul, w, sc)) for y, w in zip(Y, self._wave, strict=True)]
         if self.track_position:
             U, cos, sin = self.U, math.cos, math.sin
