@@ -50,6 +50,8 @@ __all__ = ["WAVE_TABLE_ENTRIES", "BAUVYawRow", "BAUVYawRows", "position_rate"]
 #: Most entries (2K x n_steps) of the table of a wave sum's oscillator states per step (beyond
 #: it, e.g. very long episodes, the sines and cosines are evaluated at every step).
 WAVE_TABLE_ENTRIES = 2**19
+#: The one-row step reads a wave sum's terms (its plant's W times the table) this many steps at a time.
+WAVE_CHUNK = 256
 
 
 def position_rate(U: float, cos: Any, sin: Any, v_cos: Any, v_sin: Any) -> tuple[Any, Any]:
@@ -230,8 +232,8 @@ class BAUVYawRow(_Stepper):
     def __init__(self, task: BAUVYawTask, *, track_position: bool = True) -> None:
         super().__init__(task, track_position, half_headings=False)
         self._first = len(self.STATE) - len(task.observation_fields)  # the observation is the state's tail
-        table = self.wave_table
-        self._wave_steps = [tuple(column) for column in table.T.tolist()] if table is not None else None  # per k
+        self._wave_chunk: list[list[float]] = []  # the plant's wave terms at steps _wave_start + j
+        self._wave_start = 0
         self.set_plant(self.fixed)
         self.start(0.0)
 
@@ -240,6 +242,7 @@ class BAUVYawRow(_Stepper):
         P, W = self.layout(maps)
         self._maps = [tuple(row) for row in P[0][:, MAP_INPUTS].tolist()]  # (v, r, psi, beta, 1) coefficients
         self._wave = [tuple(row) for row in W[0].tolist()]
+        self._wave_W, self._wave_chunk = W[0], []
         self._loads = list(zip(maps.load_slope[0].tolist(), maps.load_offset[0].tolist(), strict=True))
 
     def start(self, r0: float) -> None:
@@ -258,13 +261,17 @@ class BAUVYawRow(_Stepper):
             s, c = math.sin(wt), math.cos(wt)
             Y = [y + (w0 * s + w1 * c) for y, (w0, w1) in zip(Y, self._wave, strict=True)]
         elif self.wave_omegas:  # a sum of harmonics: one (sin, cos) pair each
-            if self._wave_steps is not None:
-                sc = self._wave_steps[k]
+            if self.wave_table is not None:  # W times the table, WAVE_CHUNK steps at a time
+                j = k - self._wave_start
+                if not 0 <= j < len(self._wave_chunk):
+                    self._wave_start, j = k, 0
+                    self._wave_chunk = (self._wave_W @ self.wave_table[:, k : k + WAVE_CHUNK]).T.tolist()
+                Y = [y + w for y, w in zip(Y, self._wave_chunk[j], strict=True)]
             else:
                 t, sc = k * self.task.T, []
                 for omega in self.wave_omegas:
                     sc += (math.sin(omega * t), math.cos(omega * t))
-            Y = [y + sum(map(operator.mul, w, sc)) for y, w in zip(Y, self._wave, strict=True)]
+                Y = [y + sum(map(operator.mul, w, sc)) for y, w in zip(Y, self._wave, strict=True)]
         if self.track_position:
             U, cos, sin = self.U, math.cos, math.sin
             x_rate = y_rate = 0.0
