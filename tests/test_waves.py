@@ -13,7 +13,7 @@ from auv_envs.models.waves import GRAVITY, WaveDisturbance, pierson_moskowitz, w
 
 @pytest.mark.parametrize("H_s", [0.5, 2.0])
 def test_pierson_moskowitz_has_the_significant_height_and_modal_frequency(H_s: float) -> None:
-    # H_s = 4 sqrt(m0) (Fossen 2011, section 8.2), by adaptive quadrature of the spectrum.
+    # H_s = 4 sqrt(m0) (the significant wave height of a narrow-band sea), by adaptive quadrature of the spectrum.
     m0, _ = scipy.integrate.quad(lambda w: float(pierson_moskowitz(w, H_s)), 1e-3, 50.0, limit=200)
     assert 4.0 * math.sqrt(m0) == pytest.approx(H_s, rel=2e-3)
     w = np.linspace(0.05, 5.0, 20001)

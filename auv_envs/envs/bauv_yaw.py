@@ -116,7 +116,7 @@ class BAUVYawEnv(TaskEnv):
     | max_bias             | 60 deg (rad)    | bias angle for action = 1 [rad]                           |
     | plant_uncertainty    | 0.0             | p: random true-plant factors in [1-p, 1+p] per episode    |
     | plant_factors        | None            | fixed true-plant factors ``{name: factor}``               |
-    | wave                 | None            | ``WaveDisturbance`` or dict of its fields (Remark 2)      |
+    | wave                 | None            | ``WaveDisturbance`` or its fields' dict (Remark 2); a list: their sum |
     | error_scale          | 10 deg (rad)    | reward error scale [rad]                                  |
     | bias_weight          | 0.1             | reward weight of ``action^2``                             |
     | max_heading_error    | 90 deg (rad)    | termination bound on ``|e|`` [rad]                        |
@@ -155,7 +155,12 @@ class BAUVYawEnv(TaskEnv):
       as before, so the exact sampled-data model (4.6) stays exact. ``info`` then also holds
       ``bias_command`` [rad] next to ``bias`` (applied) and ``bias_rate_limited``.
     * The wave (Remark 2) is the disturbance axis: a harmonic at any frequency enters the exact
-      sampled-data model through the wave oscillator (``wave={"frequency": ...}``).
+      sampled-data model through the wave oscillator (``wave={"frequency": ...}``). A list of
+      harmonics (1 to 100; an empty list is refused, no wave is ``None``) is their sum, a
+      broadband wave, exact by superposition (one oscillator per harmonic);
+      :func:`auv_envs.models.waves.wave_components` builds one from a wave spectrum
+      (Pierson-Moskowitz or any ``S(w)``, seeded random phases; its force scaling is a stated
+      modelling assumption). The wave's phase restarts with each episode (``t = 0`` at a reset).
     * What a policy may use: the observation only; ``nominal_model`` stays the nominal plant and
       ``info`` holds the true state (for metrics).
     """

@@ -11,7 +11,7 @@ component gets its own two-state oscillator in the augmented generator of
   ``(sin w_1 t, cos w_1 t, ..., sin w_K t, cos w_K t)`` the sampled-data maps act on;
 * :func:`wave_components`: K harmonics realising a wave spectrum (the sum-of-harmonics
   realisation of marine simulators, Fossen, *Handbook of Marine Craft Hydrodynamics and Motion
-  Control*, 2011, sections 8.2 and 8.3), e.g. Pierson-Moskowitz (:func:`pierson_moskowitz`).
+  Control*, 2011, chapter 8, wave spectra and their realisation), e.g. Pierson-Moskowitz (:func:`pierson_moskowitz`).
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ def wave_state(wave: WaveDisturbance | Sequence[WaveDisturbance] | None, t: floa
 
 def pierson_moskowitz(omega: np.ndarray | float, significant_height: float) -> np.ndarray:
     """Pierson-Moskowitz wave spectrum ``S(w) = A w^-5 exp(-B w^-4)`` [m^2 s / rad] at ``omega``
-    [rad/s] (one-sided; Fossen 2011, eq. (8.49)-(8.52)): ``A = 8.1e-3 g^2``, ``B = 3.11 / H_s^2``
+    [rad/s] (one-sided; the form in Fossen 2011, chapter 8): ``A = 8.1e-3 g^2``, ``B = 3.11 / H_s^2``
     for the significant wave height ``H_s`` [m]. Its modal frequency is ``(4 B / 5)^(1/4)`` and
     its zeroth moment ``A / (4 B)``, about ``H_s^2 / 16``."""
     if not (math.isfinite(significant_height) and significant_height > 0.0):
@@ -142,7 +142,7 @@ def wave_components(
 ) -> tuple[WaveDisturbance, ...]:
     """``n_components`` harmonics whose sum realises a wave spectrum: a broadband ``wave=``.
 
-    Sum-of-harmonics realisation (Fossen 2011, section 8.2): equal frequency spacing over
+    Sum-of-harmonics realisation (Fossen 2011, chapter 8): equal frequency spacing over
     ``frequency_range = (f_lo, f_hi)`` [Hz], ``dw = 2 pi (f_hi - f_lo) / K``, the midpoints
     ``w_k = 2 pi f_lo + (k - 1/2) dw``, wave-elevation amplitudes ``a_k = sqrt(2 S(w_k) dw)`` [m]
     and phases ``eps_k`` uniform in ``[0, 2 pi)`` from ``np.random.default_rng(seed)``. With
