@@ -21,10 +21,12 @@ bit for bit; batched products may sum in another order: rows agree to round-off.
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 import numpy as np
 
+from auv_envs.models.waves import wave_harmonics
 from auv_envs.tasks.bauv_yaw import (
     BETA,
     CMD,
@@ -43,7 +45,13 @@ from auv_envs.tasks.bauv_yaw import (
 )
 from auv_envs.trig import cos_sin_from_half_angle
 
-__all__ = ["BAUVYawRow", "BAUVYawRows", "position_rate"]
+__all__ = ["WAVE_TABLE_ENTRIES", "BAUVYawRow", "BAUVYawRows", "position_rate"]
+
+#: Most entries (2K x n_steps) of the table of a wave sum's oscillator states per step (beyond
+#: it, e.g. very long episodes, the sines and cosines are evaluated at every step).
+WAVE_TABLE_ENTRIES = 2**19
+#: The one-row step reads a wave sum's terms (its plant's W times the table) this many steps at a time.
+WAVE_CHUNK = 256
 
 
 def position_rate(U: float, cos: Any, sin: Any, v_cos: Any, v_sin: Any) -> tuple[Any, Any]:
@@ -70,7 +78,15 @@ class _Stepper:
             N = 1
         self.n_nodes = N
         self.U = task.nominal_model.params.U
-        self.wave_omega = 2.0 * math.pi * task.wave.frequency if task.wave is not None else 0.0
+        #: Angular frequencies [rad/s] of the wave's harmonics (empty: no wave); each adds one
+        #: (sin, cos) pair per step, on W's columns (2j, 2j + 1).
+        self.wave_omegas = tuple(2.0 * math.pi * c.frequency for c in wave_harmonics(task.wave))
+        self._omega_column = np.array(self.wave_omegas)[:, None]
+        #: A sum of harmonics: their (sin, cos) pairs at every step k of an episode, (2K, n_steps),
+        #: read by k instead of 2K sines per row and step (None: one harmonic, or the table is too long).
+        self.wave_table: np.ndarray | None = None
+        if len(self.wave_omegas) > 1 and 2 * len(self.wave_omegas) * task.n_steps <= WAVE_TABLE_ENTRIES:
+            self.wave_table = self.wave_oscillators(np.arange(task.n_steps))
         h, U = task.T / N, self.U
         self.node_weight = h
         self.half_step_start = (0.5 * h * U, 0.0)  # h e_0 / 2 at psi = v = 0
@@ -84,9 +100,17 @@ class _Stepper:
         self.weights = M
         self.fixed = fixed
 
+    def wave_oscillators(self, k: np.ndarray) -> np.ndarray:
+        """(2K, len(k)): ``(sin w_j kT, cos w_j kT)`` of the K harmonics (rows 2j, 2j + 1) at steps ``k``."""
+        wt = self._omega_column * (k * self.task.T)
+        out = np.empty((2 * len(wt), len(k)))
+        np.sin(wt, out=out[0::2])
+        np.cos(wt, out=out[1::2])
+        return out
+
     def layout(self, maps: PlantMaps) -> tuple[np.ndarray, np.ndarray]:
         """``(P, W)`` of ``maps`` in the row order of the step: (m, rows, 8) on the rows of z and
-        (m, rows, 2) on the wave's (sin, cos)."""
+        (m, rows, 2K) on the wave harmonics' (sin, cos)."""
         return maps.P[:, self._rows] * self._scale, maps.W[:, self._rows] * self._scale
 
 
@@ -164,11 +188,14 @@ class BAUVYawRows(_Stepper):
             np.einsum("rkn,kn->rn", self.P, z[INPUT_ROWS], out=Y)
         else:
             np.matmul(self.P, z[INPUT_ROWS], out=Y)
-        if self.wave_omega:
-            wt = self.wave_omega * (k * self.task.T)
+        if len(self.wave_omegas) == 1:
+            wt = self.wave_omegas[0] * (k * self.task.T)
             s, c = np.sin(wt), np.cos(wt)
             W = self.W
             Y += (W[:, 0] * s + W[:, 1] * c) if self.per_row_plants else (W[:, 0:1] * s + W[:, 1:2] * c)
+        elif self.wave_omegas:  # a sum of harmonics: the (sin, cos) pairs (2K, n), one product
+            sc = self.wave_oscillators(k) if self.wave_table is None else self.wave_table.take(k, axis=1)
+            Y += np.einsum("rjn,jn->rn", self.W, sc) if self.per_row_plants else self.W @ sc
         if self.track_position:
             G = self._G  # cos psi, sin psi at the nodes from the rows of psi/2
             cos_sin_from_half_angle(Y[N + 2 :], G[:N], G[N : 2 * N])
@@ -205,6 +232,8 @@ class BAUVYawRow(_Stepper):
     def __init__(self, task: BAUVYawTask, *, track_position: bool = True) -> None:
         super().__init__(task, track_position, half_headings=False)
         self._first = len(self.STATE) - len(task.observation_fields)  # the observation is the state's tail
+        self._wave_chunk: list[list[float]] = []  # the plant's wave terms at steps _wave_start + j
+        self._wave_start = 0
         self.set_plant(self.fixed)
         self.start(0.0)
 
@@ -213,6 +242,7 @@ class BAUVYawRow(_Stepper):
         P, W = self.layout(maps)
         self._maps = [tuple(row) for row in P[0][:, MAP_INPUTS].tolist()]  # (v, r, psi, beta, 1) coefficients
         self._wave = [tuple(row) for row in W[0].tolist()]
+        self._wave_W, self._wave_chunk = W[0], []
         self._loads = list(zip(maps.load_slope[0].tolist(), maps.load_offset[0].tolist(), strict=True))
 
     def start(self, r0: float) -> None:
@@ -226,10 +256,22 @@ class BAUVYawRow(_Stepper):
         state, N = self.state, self.n_nodes
         _, v, r, psi, command, _ = state
         Y = [cv * v + cr * r + cp * psi + cb * beta + c1 for cv, cr, cp, cb, c1 in self._maps]
-        if self.wave_omega:
-            wt = self.wave_omega * (k * self.task.T)
+        if len(self.wave_omegas) == 1:
+            wt = self.wave_omegas[0] * (k * self.task.T)
             s, c = math.sin(wt), math.cos(wt)
             Y = [y + (w0 * s + w1 * c) for y, (w0, w1) in zip(Y, self._wave, strict=True)]
+        elif self.wave_omegas:  # a sum of harmonics: one (sin, cos) pair each
+            if self.wave_table is not None:  # W times the table, WAVE_CHUNK steps at a time
+                j = k - self._wave_start
+                if not 0 <= j < len(self._wave_chunk):
+                    self._wave_start, j = k, 0
+                    self._wave_chunk = (self._wave_W @ self.wave_table[:, k : k + WAVE_CHUNK]).T.tolist()
+                Y = [y + w for y, w in zip(Y, self._wave_chunk[j], strict=True)]
+            else:
+                t, sc = k * self.task.T, []
+                for omega in self.wave_omegas:
+                    sc += (math.sin(omega * t), math.cos(omega * t))
+                Y = [y + sum(map(operator.mul, w, sc)) for y, w in zip(Y, self._wave, strict=True)]
         if self.track_position:
             U, cos, sin = self.U, math.cos, math.sin
             x_rate = y_rate = 0.0
