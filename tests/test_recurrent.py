@@ -21,6 +21,7 @@ pytest.importorskip("stable_baselines3")
 pytest.importorskip("sb3_contrib")
 
 from test_agent_loading import _blob, _rewrite
+from test_train import train
 
 import agents
 import auv_envs  # noqa: F401
@@ -40,16 +41,6 @@ BAUVYaw-v0:
   n_epochs: 1
   policy_kwargs: "dict(lstm_hidden_size=8, n_lstm_layers=1, enable_critic_lstm=True, net_arch=dict(pi=[8], vf=[8]))"
 """
-
-
-def _load_train():
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-train = _load_train()
 
 
 def _argv(out: Path, timesteps: int = 256) -> list[str]:
