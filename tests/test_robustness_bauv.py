@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
-from test_robustness_axes import assert_white_noise
+from test_robustness_axes import assert_white_noise, rollout
 from test_vector_env import run_against_singles
 
 import auv_envs  # noqa: F401  (registers the environments)
@@ -26,18 +26,6 @@ ALL_AXES = {
     "measurement_delay": 1,
     "bias_rate_limit": 0.2,
 }
-
-
-def rollout(env, actions, seed):
-    obs, info = env.reset(seed=seed)
-    out_obs, out_info = [obs], [info]
-    for a in actions:
-        obs, _, te, tr, info = env.step(np.array([a], dtype=np.float32))
-        out_obs.append(obs)
-        out_info.append(info)
-        if te or tr:
-            break
-    return np.array(out_obs), out_info
 
 
 def heading_pd_actions(n):
