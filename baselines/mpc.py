@@ -30,11 +30,11 @@ Then the MPC regulates ``xi = x^ - x_t``, ``mu = u - u_t + d^`` with the condens
 limit), ``R = 1/u_max^2``. Horizons: 20 steps (2.5 s) for the BAUV, 30 steps (1.5 s at dt = 0.05 s)
 for the dive plane.
 
-Rate limit (read from the env's settings, ``env.config``: BAUV ``bias_rate_limit`` [rad per
-decision], dive plane ``fin_rate_limit * dt``): ``u_prev`` is the input the env applied over the
-previous interval. Each row tracks it from its own previous action, as the env computes it: the
-float32 action times ``control_limit``, then the env's actuator (dive plane: its servo, then the
-clip of the change to +-L); an episode start resets it to the env's initial 0. The first move's
+Rate limit (the env's task's: BAUV ``bias_step_limit`` = ``bias_rate_limit`` [rad per decision],
+dive plane ``fin_step_limit`` = ``fin_rate_limit * dt``): ``u_prev`` is the input the env applied
+over the previous interval. Each row tracks it from its own previous action with the task's own
+actuator function (``limit_bias``; ``actuate``: its servo, then the clip of the change to +-L) on
+the float32 action times ``control_limit``; an episode start resets it to the env's initial 0. The first move's
 rate bound joins its box bound (a bound on ``mu_0``), the others are ``N - 1`` rows of the QP.
 The action is emitted rounded as the env receives it, moved within the limit when the rounding
 (or the QP's tolerance) would exceed it, so the env's limiter never acts under any plant: the
@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -61,6 +62,8 @@ import scipy.linalg
 
 from auv_envs.models.remus import trim, vector_field
 from auv_envs.settings import SettingError, check_choice, check_int, check_real
+from auv_envs.tasks.bauv_yaw import limit_bias
+from auv_envs.tasks.dive_plane import actuate
 from auv_envs.units import DEG
 from baselines.base import ControllerState, DesignParameters, Policy
 from baselines.lqi import bryson, dlqr, kalman_gain, yaw_model
@@ -331,19 +334,18 @@ class MPC(Policy):
         self.shortcut = True
 
     def _actuator_settings(self) -> None:
-        """The env's rate limit as the largest input change per decision [rad] (``step_limit``,
-        None: off) and, on the dive plane, its servo's decay per interval (the previous-input
-        bookkeeping mirrors it), read from the env's settings (``env.config``) as the env computes them."""
-        config = getattr(self.env, "config", None)
-        self.servo_decay = None
+        """The env's actuator stage as its task defines it: ``step_limit``, the largest input change
+        per decision [rad] (None: off; the task's ``bias_step_limit`` or ``fin_step_limit``), on the
+        dive plane the servo's decay per interval, and ``_actuate(command, previous)``, the task's
+        own actuator function (``limit_bias`` or ``actuate``), which the previous-input bookkeeping
+        calls so that it is the env's rule."""
+        task = getattr(self.env, "task", self.env)  # a gym env's task, or the task itself (a vector env's policy view)
         if self.dive_plane:
-            rate = getattr(config, "fin_rate_limit", None)
-            limit = None if rate is None else rate * config.dt  # the env's fin_step_limit, the same product
-            tau = float(getattr(config, "fin_time_constant", 0.0) or 0.0)
-            if tau > 0.0:
-                self.servo_decay = math.exp(-config.dt / tau)
+            limit, self.servo_decay = getattr(task, "fin_step_limit", None), getattr(task, "servo_decay", None)
+            self._actuate = partial(actuate, task)
         else:
-            limit = getattr(config, "bias_rate_limit", None)
+            limit, self.servo_decay = getattr(task, "bias_step_limit", None), None
+            self._actuate = partial(limit_bias, task)
         if limit is not None and not (isinstance(limit, float) and 0.0 < limit < math.inf):
             raise SettingError(f"mpc: the env's rate limit must be a positive number of rad per step, got {limit!r}")
         self.step_limit: float | None = limit
@@ -468,11 +470,10 @@ class MPC(Policy):
         a = dtype(min(max(u / self.u_max, -1.0), 1.0))
         for attempt in range(_ROUNDING_STEPS):
             command = float(a) * self.u_max
-            target = command if decay is None else command + (previous - command) * decay
-            change = target - previous
-            if -limit <= change <= limit:
+            applied, limited = self._actuate(command, previous)
+            if not limited:
                 break
-            side = 1.0 if change > limit else -1.0
+            side = 1.0 if applied > previous else -1.0
             if attempt == 0:  # the command at the bound: change (c - p)(1 - decay) = side * limit
                 bound = previous + side * limit / (1.0 if decay is None else 1.0 - decay)
                 a = dtype(min(max(bound / self.u_max, -1.0), 1.0))
@@ -480,6 +481,5 @@ class MPC(Policy):
                 a = np.nextafter(a, dtype(-side * np.inf))
         else:  # not reached for limits above the float32 resolution of the command
             command = float(a) * self.u_max
-            target = command if decay is None else command + (previous - command) * decay
-            change = min(max(target - previous, -limit), limit)
-        return float(a), command, previous + change
+            applied, _ = self._actuate(command, previous)
+        return float(a), command, applied
