@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from agents.statistics import (
+    best_baseline,
     iqm,
     normalized_scores,
     performance_profile,
@@ -93,15 +94,10 @@ def report(
     present = {b: [s for s in scenarios if s in data[b]] for b in baselines}
     references, best = {}, {}
     for s in scenarios:
-        candidates = []
-        for b in (b for b in baselines if s in present[b]):
-            v = np.array(list(data[b][s].values()))
-            done = np.isfinite(v)
-            if done.mean() >= min_completion and done.any():
-                candidates.append((float(v[done].mean()), b))
-        if not candidates:
+        found = best_baseline({b: list(data[b][s].values()) for b in baselines if s in present[b]}, min_completion)
+        if found is None:
             raise ValueError(f"{s}: no baseline completed at least {min_completion:.0%} of its episodes")
-        references[s], best[s] = min(candidates)
+        references[s], best[s] = found
     values: dict[str, dict[str, list[float]]] = {}
     tasks = {**{name: scenarios for name in groups}, **present}
     for name, labels in {**groups, **{b: [b] for b in baselines}}.items():

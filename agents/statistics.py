@@ -25,7 +25,9 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 __all__ = [
+    "best_baseline",
     "iqm",
+    "normalized_score",
     "normalized_scores",
     "performance_profile",
     "probability_of_improvement",
@@ -90,6 +92,26 @@ def performance_profile(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
     return np.array([(x > tau).mean() for tau in np.asarray(taus, dtype=np.float64)])
 
 
+def normalized_score(values: Sequence[float], reference: float) -> np.ndarray:
+    """``reference / value`` per run, 0 for a NaN (an episode that did not complete or settle)."""
+    v = np.asarray(values, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(np.isfinite(v) & (v > 0), reference / np.where(v > 0, v, 1.0), 0.0)
+
+
+def best_baseline(metrics: Mapping[str, Sequence[float]], min_completion: float) -> tuple[float, str] | None:
+    """The reference of a task: ``(mean, name)`` of the baseline with the lowest mean metric over its
+    completed runs (finite values) among those completing at least ``min_completion`` of theirs (a
+    controller that loses most plants is not the one to beat); None if no baseline qualifies."""
+    candidates = []
+    for name, values in metrics.items():
+        v = np.asarray(values, dtype=np.float64)
+        done = np.isfinite(v)
+        if v.size and done.any() and done.mean() >= min_completion:
+            candidates.append((float(v[done].mean()), name))
+    return min(candidates) if candidates else None
+
+
 def normalized_scores(
     values: Mapping[str, Mapping[str, Sequence[float]]], references: Mapping[str, float]
 ) -> dict[str, np.ndarray]:
@@ -101,13 +123,7 @@ def normalized_scores(
     tasks = list(references)
     out = {}
     for controller, by_task in values.items():
-        columns = []
-        for task in tasks:
-            v = np.asarray(by_task[task], dtype=np.float64)
-            ref = float(references[task])
-            with np.errstate(divide="ignore", invalid="ignore"):
-                score = np.where(np.isfinite(v) & (v > 0), ref / np.where(v > 0, v, 1.0), 0.0)
-            columns.append(score)
+        columns = [normalized_score(by_task[task], float(references[task])) for task in tasks]
         lengths = {len(c) for c in columns}
         if len(lengths) != 1:
             raise ValueError(f"{controller}: every task needs the same number of runs, got {sorted(lengths)}")

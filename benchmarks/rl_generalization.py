@@ -44,7 +44,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from agents.statistics import iqm, stratified_bootstrap_ci
+from agents.statistics import best_baseline, iqm, normalized_score, stratified_bootstrap_ci
 from auv_envs.units import DEG
 from baselines.evaluation.cli import main as evaluate
 from baselines.evaluation.journal import JOURNAL_NAME, JournalError, read_arguments
@@ -277,23 +277,21 @@ def metric_values(runs: Sequence[Run], metric: str) -> np.ndarray:
 def reference(
     runs: Sequence[Run], scenario: str, baselines: Sequence[str], metric: str, min_completion: float = 0.5
 ) -> tuple[float, str]:
-    """docs/rl.md's reference at level 0: the lowest mean metric over completed episodes among the baselines
-    that completed at least ``min_completion`` of theirs; ValueError if none did."""
-    candidates = []
-    for b in baselines:
-        v = metric_values([r for r in runs if r.axis is None and r.controller == b and r.scenario == scenario], metric)
-        done = np.isfinite(v)
-        if v.size and done.any() and done.mean() >= min_completion:
-            candidates.append((float(v[done].mean()), b))
-    if not candidates:
+    """docs/rl.md's reference at level 0 (:func:`agents.statistics.best_baseline` over the nominal runs);
+    ValueError if no baseline qualifies."""
+    nominal = {
+        b: metric_values([r for r in runs if r.axis is None and r.controller == b and r.scenario == scenario], metric)
+        for b in baselines
+    }
+    found = best_baseline(nominal, min_completion)
+    if found is None:
         raise ValueError(f"{scenario}: no baseline completed at least {min_completion:.0%} of its nominal episodes")
-    return min(candidates)
+    return found
 
 
 def scores(values: np.ndarray, ref: float) -> np.ndarray:
-    """``ref / value`` per run, 0 where the run did not complete (NaN)."""
-    good = np.isfinite(values) & (values > 0)
-    return np.where(good, ref / np.where(good, values, 1.0), 0.0)
+    """``ref / value`` per run, 0 where the run did not complete (:func:`agents.statistics.normalized_score`)."""
+    return normalized_score(values, ref)
 
 
 def interval(
