@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -35,13 +37,15 @@ def assert_info_row(vec_info: dict, i: int, info: dict, where: str) -> None:
         )
 
 
-def run_against_singles(venv, singles, actions, mode: AutoresetMode, law=None) -> dict[str, int]:
+def run_against_singles(venv, singles, actions, mode: AutoresetMode, law=None, done=None) -> dict[str, Any]:
     """Step the vector env and the single envs (with Gymnasium's autoreset rule) side by side.
 
-    ``law``: if given, the action of each step is ``actions[t] + law(last vector observation)``.
+    ``law``: if given, the action of each step is ``actions[t] + law(last vector observation)``;
+    ``done``: the rows that ended at the step before (default none). The result counts the
+    terminations and truncations and holds the rows that ended at the last step (``done``).
     """
-    counts = {"terminated": 0, "truncated": 0}
-    done = np.zeros(len(singles), dtype=bool)
+    counts: dict[str, Any] = {"terminated": 0, "truncated": 0}
+    done = np.zeros(len(singles), dtype=bool) if done is None else done.copy()
     obs = None
     for t, act in enumerate(actions):
         if law is not None:
@@ -66,6 +70,7 @@ def run_against_singles(venv, singles, actions, mode: AutoresetMode, law=None) -
         counts["terminated"] += int(term.sum())
         counts["truncated"] += int(trunc.sum())
         done = term | trunc
+    counts["done"] = done
     return counts
 
 
@@ -589,3 +594,39 @@ def test_a_broadband_wave_is_the_same_with_and_without_the_oscillator_table(monk
     monkeypatch.setattr(bauv_yaw_rows, "WAVE_TABLE_ENTRIES", 0)
     for got, want in zip(rollout(), with_table, strict=True):
         np.testing.assert_allclose(got, want, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("BAUVYaw-v0", {"plant_uncertainty": 0.3, "sensor_noise": {"psi": 0.01}, "duration": 2.5}),
+        (
+            "DivePlane-v0",
+            {"plant_uncertainty": 0.3, "speed": (1.0, 2.5), "sensor_noise": {"z": 0.05}, "duration": 3.0},
+        ),
+    ],
+)
+def test_reseeding_some_rows_voids_their_episodes_drawn_ahead(env_id: str, kwargs: dict) -> None:
+    """The vector envs draw the next episodes of many rows at once, ahead of their resets; a row
+    reseeded in between starts from its new seed, the others keep the episodes drawn ahead."""
+    venv = gym.make_vec(env_id, num_envs=N, **kwargs)
+    singles = [gym.make(env_id, **kwargs) for _ in range(N)]
+    venv.reset(seed=100)
+    for i, env in enumerate(singles):
+        env.reset(seed=100 + i)
+    scale = 0.6 if env_id == "BAUVYaw-v0" else 1.0
+    done = run_against_singles(venv, singles, random_actions(30, scale), AutoresetMode.NEXT_STEP)["done"]
+    # A reset of row 0 alone draws the next episodes of every row ahead; then rows 1 and 2 restart
+    # with new seeds, row 3 without one, and row 0 runs on (or restarts, if it just ended).
+    obs, info = venv.reset(options={"reset_mask": np.array([True, False, False, False])})
+    o, info_0 = singles[0].reset()
+    np.testing.assert_array_equal(obs[0], o)
+    assert_info_row(info, 0, info_0, "reset row 0")
+    done[0] = False
+    mask = np.array([False, True, True, True])
+    obs, info = venv.reset(seed=[None, 7, 8, None], options={"reset_mask": mask})
+    for i, seed in ((1, 7), (2, 8), (3, None)):
+        o, info_i = singles[i].reset(seed=seed)
+        np.testing.assert_array_equal(obs[i], o)
+        assert_info_row(info, i, info_i, f"reset row {i}")
+    run_against_singles(venv, singles, random_actions(40, scale, seed=1), AutoresetMode.NEXT_STEP, done=done & ~mask)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from auv_envs.models.remus import RowPlants
+from auv_envs.models.remus import N_COEFFICIENTS, RowPlants
 from auv_envs.scenarios import Scenario, get_scenario
 from auv_envs.tasks.dive_plane import (
     ENV_ID,
@@ -99,19 +99,48 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._fin = np.zeros(n)
         self._command = np.zeros(n)
         self._limited = np.zeros(n, dtype=bool)
+        # Next episodes drawn ahead, in batches (see _prepare): speed, plant coefficients, depth.
+        self._next_U = self._U.copy()
+        self._next_coefficients = np.zeros((n, N_COEFFICIENTS)) if task.per_episode_plants else None
+        self._next_depth = self._depth.copy()
+        self._ready = np.zeros(n, dtype=bool)  # rows whose next episode is drawn
+        self._ready_version = self._streams.version.copy()
 
     # ------------------------------------------------------------------ per-row episodes
+    def _prepare(self, rows: np.ndarray) -> None:
+        """Draw the next episode of each of ``rows`` from its stream (the single env's reset draws,
+        in the same order): speed, true plant, depth command and sensor draws. Done ahead, for many
+        rows at once (see :meth:`_begin_episodes`): building plants costs mostly per call."""
+        task = self.task
+        episode = task.episodes(self._streams.draw(rows, task.draws))
+        if task.per_episode_plants:
+            self._next_U[rows] = episode.U
+            self._next_coefficients[rows] = episode.coefficients
+        if episode.depth is not None:
+            self._next_depth[rows] = episode.depth
+        if self._sensor is not None and task.sensor.draws:
+            self._sensor.prepare(rows, episode.sensor)
+        self._ready[rows] = True
+        self._ready_version[rows] = self._streams.version[rows]
+
     def _begin_episodes(self, rows: np.ndarray) -> None:
-        """Draw and start a new episode in each of ``rows`` (the single env's reset, per row)."""
+        """Start a new episode in each of ``rows`` (the single env's reset, per row).
+
+        A row's next episode is drawn ahead (:meth:`_prepare`); when one of ``rows`` has none (or
+        its stream was reseeded since), every row without one is drawn now, in one batch.
+        """
         task = self.task
         if task.draws:
-            episode = task.episodes(self._streams.draw(rows, task.draws))
+            stale = ~self._ready | (self._ready_version != self._streams.version)
+            if stale[rows].any():
+                self._prepare(np.flatnonzero(stale))
             if task.per_episode_plants:
-                self._U[rows] = episode.U
-                self._plants.set_rows(rows, episode.coefficients)
-            if episode.depth is not None:
+                self._U[rows] = self._next_U[rows]
+                self._plants.set_rows(rows, self._next_coefficients[rows])
+            if task.command == "random":
                 self._depth = self._depth.copy()  # arrays handed out in info stay unchanged
-                self._depth[rows] = episode.depth
+                self._depth[rows] = self._next_depth[rows]
+            self._ready[rows] = False
         x0 = task.initial_state
         self._x[:, rows] = np.array(x0)[:, None]
         self._cs[0][rows] = math.cos(x0[3])
@@ -126,8 +155,6 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             self._command[rows] = 0.0
             self._limited[rows] = False
         if self._sensor is not None:
-            if task.sensor.draws:
-                self._sensor.prepare(rows, episode.sensor)
             self._sensor.start(rows, self._x)
         self._clear_done(rows)
 
