@@ -13,7 +13,7 @@ agent exactly as a baseline.
 * ``NAME.json``: the metadata (``"format": "auv-envs-agent/1"``):
 
   ==================  ==================================================================
-  ``algo``            ``"ppo"``, ``"sac"``, ``"td3"`` or ``"recurrent-ppo"`` (:data:`ALGORITHMS`)
+  ``algo``            ``"ppo"``, ``"sac"``, ``"td3"``, ``"recurrent-ppo"`` or ``"tqc"`` (:data:`ALGORITHMS`)
   ``env_id``          the env the agent was trained in, e.g. ``"BAUVYaw-v0"``
   ``env_kwargs``      the training env's keyword arguments (JSON values)
   ``control_limit``   the training env's physical control for action 1 (rad)
@@ -78,9 +78,9 @@ FORMAT = "auv-envs-agent/1"
 #: decision interval); ``LearnedPolicy.env_kwargs`` lists them for the evaluation script.
 INTERFACE_KEYS = ("observation", "cycles_per_decision", "fin_frequency", "dt")
 #: Algorithms of train.py: name -> class name in stable-baselines3 (or sb3-contrib, :data:`CONTRIB_ALGORITHMS`).
-ALGORITHMS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3", "recurrent-ppo": "RecurrentPPO"}
-#: Algorithms of the optional sb3-contrib package (the ``recurrent`` extra of pyproject.toml).
-CONTRIB_ALGORITHMS = ("recurrent-ppo",)
+ALGORITHMS = {"ppo": "PPO", "sac": "SAC", "td3": "TD3", "recurrent-ppo": "RecurrentPPO", "tqc": "TQC"}
+#: Algorithms of the optional sb3-contrib package (the ``contrib`` extra of pyproject.toml).
+CONTRIB_ALGORITHMS = ("recurrent-ppo", "tqc")
 #: Algorithms whose network carries its own memory (an LSTM): train.py gives them one feature
 #: frame (``n_stack=1``) by default, and :class:`LearnedPolicy` keeps their LSTM states per row.
 RECURRENT_ALGORITHMS = ("recurrent-ppo",)
@@ -105,7 +105,7 @@ def algorithm_class(algo: str) -> type:
         except ImportError:
             raise MissingDependencyError(
                 f"algorithm {algo!r} ({ALGORITHMS[algo]}) needs the sb3-contrib package, which is not installed: "
-                "pip install -e '.[recurrent]' (or pip install 'sb3-contrib>=2.9')",
+                "pip install -e '.[contrib]' (or pip install 'sb3-contrib>=2.9')",
                 name="sb3_contrib",
             ) from None
         return getattr(sb3_contrib, ALGORITHMS[algo])

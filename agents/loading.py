@@ -73,6 +73,7 @@ ALGORITHM_FIELDS = {
     "sac": ("target_entropy", "ent_coef", "tau"),
     "td3": ("policy_delay", "target_policy_noise", "target_noise_clip"),
     "recurrent-ppo": ("n_epochs", "clip_range", "gae_lambda"),
+    "tqc": ("target_entropy", "ent_coef", "top_quantiles_to_drop_per_net"),
 }
 #: Algorithms whose network has an LSTM: their ``policy.pth`` holds ``lstm_actor.*`` weights, which
 #: tells a RecurrentPPO zip from a PPO one (``data`` has the same fields).
@@ -271,6 +272,9 @@ def custom_objects(
             continue
         if key in REBUILT_AS_NONE:
             objects[key] = None
+        elif key == "target_entropy":  # TQC keeps its "auto" value as a numpy float: -dim(action), as it computes it
+            target = kwargs.get(key, "auto")
+            objects[key] = np.float32(-np.prod(action_space.shape)) if target == "auto" else np.float32(target)
         elif key == "lr_schedule":  # SB3's _setup_model rebuilds it from learning_rate anyway
             objects[key] = FloatSchedule(kwargs.get("learning_rate", defaults.get("learning_rate", 3e-4)))
         elif key in defaults:  # a constructor keyword (schedule, train_freq, action_noise): the recorded value

@@ -203,7 +203,7 @@ def test_parse_env_kwargs() -> None:
     ("argv", "message"),
     [
         (["--env", "Nope-v0"], "unknown environment 'Nope-v0'; valid: .*BAUVYaw-v0"),
-        (["--algo", "dqn"], r"unknown algorithm 'dqn'; valid: \['ppo', 'recurrent-ppo', 'sac', 'td3'\]"),
+        (["--algo", "dqn"], r"unknown algorithm 'dqn'; valid: \['ppo', 'recurrent-ppo', 'sac', 'td3', 'tqc'\]"),
         (["--timesteps", "0"], "--timesteps must be >= 1"),
         (["--env-kwargs", "observation"], "key=value"),
         (["--env-kwargs", "wings=2"], r"unknown keyword\(s\) \['wings'\]; valid:"),
@@ -571,9 +571,10 @@ def test_sigterm_stops_training_cleanly(tmp_path: Path, capsys) -> None:
     agents.load(out / "model.zip")
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "tqc"])
 def test_off_policy_agents_load_without_unpickling(algo: str, tmp_path: Path) -> None:
-    """Pickled fields of SAC/TD3 zips (policy_kwargs with a class, schedule, train_freq, noise) are rebuilt."""
+    """Pickled fields of SAC/TD3/TQC zips (policy_kwargs with a class, schedule, train_freq, noise,
+    TQC's target entropy) are rebuilt."""
     import torch
 
     settings = (
@@ -594,6 +595,13 @@ def test_off_policy_agents_load_without_unpickling(algo: str, tmp_path: Path) ->
     assert model.learning_rate(1.0) == pytest.approx(1e-3) and model.learning_rate(0.5) == pytest.approx(5e-4)
     if algo == "td3":
         assert repr(model.action_noise) == "NormalActionNoise(mu=[0.], sigma=[0.2])"
+    if algo == "tqc":  # its quantile critics, and the target entropy -dim(action) rebuilt from "auto"
+        assert type(model).__name__ == "TQC" and model.critic.n_quantiles == 25
+        assert float(model.target_entropy) == -1.0
+        meta = json.loads((out / "model.json").read_text())
+        (out / "model.json").write_text(json.dumps({**meta, "algo": "sac"}))  # a TQC zip labelled SAC
+        with pytest.raises(ValueError, match="does not load as the metadata describes it"):
+            agents.load(out / "model.zip")
 
 
 def test_resume_from_a_checkpoint_keeps_the_history_up_to_it(run_dir: Path, tmp_path: Path) -> None:

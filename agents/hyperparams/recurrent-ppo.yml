@@ -1,4 +1,4 @@
-# RecurrentPPO (sb3-contrib, `pip install -e '.[recurrent]'`) hyperparameters per env id, in the rl-baselines3-zoo
+# RecurrentPPO (sb3-contrib, `pip install -e '.[contrib]'`) hyperparameters per env id, in the rl-baselines3-zoo
 # layout (see agents/hyperparams.py). For output feedback with an LSTM instead of the 4-frame stack:
 #   python train.py --env BAUVYaw-v0 --algo recurrent-ppo --env-kwargs observation=output
 # train.py gives the network one feature frame (n_stack = 1, the 6 output-mode features): the LSTM is the memory.
