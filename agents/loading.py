@@ -254,7 +254,9 @@ def custom_objects(
     stored = data.get("policy_kwargs")
     if "policy_kwargs" not in contents.serialized and stored is not None:
         ours = json.loads(json.dumps(policy_kwargs, default=repr))
-        if stored != ours:
+        # SAC and TQC (off-policy with gSDE support) add use_sde to the policy_kwargs they save
+        with_sde = {**ours, "use_sde": bool(kwargs.get("use_sde", False))}
+        if stored != ours and not (algo in ("sac", "tqc") and stored == with_sde):
             raise _refuse(source, f"policy_kwargs of the zip {stored} differ from the metadata's {ours}")
     defaults = {
         name: p.default

@@ -595,6 +595,11 @@ def test_off_policy_agents_load_without_unpickling(algo: str, tmp_path: Path) ->
     assert model.learning_rate(1.0) == pytest.approx(1e-3) and model.learning_rate(0.5) == pytest.approx(5e-4)
     if algo == "td3":
         assert repr(model.action_noise) == "NormalActionNoise(mu=[0.], sigma=[0.2])"
+    # Plain policy_kwargs are saved as JSON, to which SAC and TQC add use_sde: they load too.
+    plain = settings.replace('"dict(net_arch=[8, 8], activation_fn=nn.Tanh)"', '"dict(net_arch=[8, 8])"')
+    argv = _argv(tmp_path / "plain", plain, timesteps=64)
+    assert train.main(argv + ["--algo", algo, "--eval-freq", "0", "--env-kwargs", "duration=2.0"]) == 0
+    assert agents.load(tmp_path / "plain" / "model.zip").model.policy_kwargs["net_arch"] == [8, 8]
     if algo == "tqc":  # its quantile critics, and the target entropy -dim(action) rebuilt from "auto"
         assert type(model).__name__ == "TQC" and model.critic.n_quantiles == 25
         assert float(model.target_entropy) == -1.0
