@@ -13,7 +13,8 @@ from auv_envs.envs.bauv_yaw import BAUVYawEnv
 from auv_envs.envs.dive_plane import DivePlaneEnv
 from auv_envs.models.remus import dynamics_coefficients, sdc_form, trim
 from auv_envs.units import DEG
-from baselines.sdre import satsin, satsin_interval_mean, satsin_ratio, solve_care, solve_care_scipy
+from baselines.riccati import solve_care, solve_care_scipy
+from baselines.sdre import satsin, satsin_interval_mean, satsin_ratio
 
 
 def closed_loop(envs: list[DivePlaneEnv], controller: str, design: dict, seed: int = 0) -> list[dict[str, np.ndarray]]:
