@@ -5,7 +5,8 @@ Run (the study of docs/rl.md; ``--episodes 10`` is the default)::
     python benchmarks/rl_generalization.py \\
         --bauv-state 'agents/models/seeds/bauv-ppo-state-seed*.zip' \\
         --bauv-output 'agents/models/seeds/bauv-ppo-output-seed*.zip' \\
-        --dive 'agents/models/seeds/dive-ppo-seed*.zip' --out results/rl-generalization
+        --dive 'agents/models/seeds/dive-ppo-seed*.zip' \\
+        --dive-sac 'agents/models/seeds/dive-sac-seed*.zip' --out results/rl-generalization
 
 Per plant (:data:`PLANTS`) the script runs ``python -m baselines.evaluate`` once without an axis (the nominal
 run, which is level 0 / ``off`` of every axis) and once per axis with ``--sweep AXIS=LEVELS`` (the levels
@@ -14,7 +15,7 @@ other than 0 / ``off``), with the training's plant uncertainty (±50 % BAUV, ±2
 its journal (``runs.jsonl``) holds every finished episode, so giving the same command again resumes an
 interrupted study (``--resume`` of the evaluation) and skips the finished runs.
 
-The agents of one option (``--bauv-state``, ``--bauv-output``, ``--dive``: globs or paths, repeatable or
+The agents of one option (``--bauv-state``, ``--bauv-output``, ``--dive``, ``--dive-sac``: globs or paths, repeatable or
 comma-separated) pool into one line: their ``seeds x plants`` runs per case. Statistics
 (:mod:`agents.statistics`): per case, axis, level and controller, the IQM of the normalized score
 ``reference / metric`` (the reference is docs/rl.md's: the best baseline's mean metric over its completed
@@ -89,10 +90,10 @@ PLANTS = {
         0.25,
         "settling",
         ("sensor_noise.z=0,0.02,0.05,0.1", "measurement_delay=0,1,2", "fin_rate_limit=off,1,0.5"),
-        ("dive",),
+        ("dive", "dive_sac"),
     ),
 }
-POOL_NAMES = {"bauv_state": "ppo-state", "bauv_output": "ppo-output", "dive": "ppo-dive"}
+POOL_NAMES = {"bauv_state": "ppo-state", "bauv_output": "ppo-output", "dive": "ppo-dive", "dive_sac": "sac-dive"}
 METRIC_KEY = {"rms": "rms_error", "settling": "settling_time"}
 
 
@@ -528,7 +529,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(err))
     plants = [p for p in PLANTS.values() if any(pools[d] for d in p.pools)]
     if not plants:
-        parser.error("no agents: give --bauv-state, --bauv-output and/or --dive")
+        parser.error("no agents: give --bauv-state, --bauv-output, --dive and/or --dive-sac")
     start = time.perf_counter()
     report = []
     for plant in plants:
