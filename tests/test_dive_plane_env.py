@@ -256,6 +256,7 @@ def test_settings_record_is_read_by_both_envs():
         "neutrally_buoyant", "plant_perturbation", "plant_factors", "plant_uncertainty", "initial_state",
         "depth_error_scale", "fin_weight", "max_pitch", "max_depth_error", "parameters",
         "sensor_noise", "sensor_bias", "measurement_delay", "fin_rate_limit", "fin_time_constant", "current",
+        "current_variation", "current_time_constant",
     }  # fmt: skip
     default = DivePlaneConfig()
     assert (default.duration, default.dt, default.integration_step, default.max_fin_angle) == (

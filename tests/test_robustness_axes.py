@@ -1,4 +1,4 @@
-"""Robustness axes of DivePlane-v0: sensor noise, bias, delay, fin rate limit, servo lag, current.
+"""Robustness axes of DivePlane-v0: sensor noise, bias, delay, fin rate limit, servo lag, current (constant or varying).
 
 Every axis is a keyword of the single and the vector env; off, the env is the plain one (checked
 against the plain env's trajectories); on, row i of the vector env is the single env with seed s + i.
@@ -66,8 +66,14 @@ def open_loop(n, seed=0, scale=0.5):
     return np.random.default_rng(seed).uniform(-scale, scale, n).tolist()
 
 
+VARYING_CURRENT = {"current": (0.2, 0.05), "current_variation": (0.1, 0.05), "current_time_constant": 3.0}
+
+
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-@pytest.mark.parametrize("axes", [ALL_AXES, {"measurement_delay": 1}, {"fin_rate_limit": 0.2}, {"current": (0, 0.4)}])
+@pytest.mark.parametrize(
+    "axes",
+    [ALL_AXES, {"measurement_delay": 1}, {"fin_rate_limit": 0.2}, {"current": (0, 0.4)}, VARYING_CURRENT],
+)
 def test_vector_rows_equal_single_envs(mode, axes) -> None:
     n, kwargs = 3, {**axes, "plant_uncertainty": 0.2, "duration": 2.0}
     venv = gym.make_vec("DivePlane-v0", num_envs=n, autoreset_mode=mode, **kwargs)
@@ -94,7 +100,7 @@ def test_reset_with_a_seed_reproduces_the_noisy_episode() -> None:
     "neutral",
     [
         {"sensor_noise": {"z": 0.0}, "measurement_delay": 0},
-        {"sensor_bias": {}, "current": (0.0, 0.0)},
+        {"sensor_bias": {}, "current": (0.0, 0.0), "current_variation": (0.0, 0.0)},
         {"fin_time_constant": 0.0},
     ],
 )
@@ -267,6 +273,9 @@ def test_env_checkers_pass_with_every_axis() -> None:
         ({"fin_time_constant": -0.1}, "fin_time_constant"),
         ({"current": 0.3}, "current"),
         ({"current": (0.1, 9.0)}, "current vertical"),
+        ({"current_variation": (-0.1, 0.1)}, "current_variation horizontal"),
+        ({"current_variation": 0.1}, "current_variation"),
+        ({"current_variation": (0.1, 0.1), "current_time_constant": 0.0}, "current_time_constant"),
     ],
 )
 def test_bad_axis_settings_name_the_field(kwargs, match) -> None:
@@ -274,3 +283,46 @@ def test_bad_axis_settings_name_the_field(kwargs, match) -> None:
         gym.make("DivePlane-v0", **kwargs)
     with pytest.raises(SettingError, match=match):
         gym.make_vec("DivePlane-v0", num_envs=2, **kwargs)
+
+
+def test_varying_current_drifts_the_neutral_vehicle_by_its_integral() -> None:
+    """Neutrally buoyant at zero fin in a varying vertical current: w, q, theta stay 0 and the depth
+    is the integral of the held water velocity, T sum_j w_c(jT) (info's current_w)."""
+    kwargs = {"current": (0.0, 0.1), "current_variation": (0.0, 0.05), "current_time_constant": 5.0}
+    env = gym.make("DivePlane-v0", neutrally_buoyant=True, depth=0.0, duration=20.0, max_depth_error=100.0, **kwargs)
+    _, infos = rollout(env, [0.0] * 400, 4)
+    held = np.array([i["current_w"] for i in infos])
+    np.testing.assert_allclose([i["z"] for i in infos], np.r_[0.0, np.cumsum(held[:-1]) * 0.05], rtol=1e-12, atol=1e-12)
+    assert max(abs(i["theta"]) + abs(i["w"]) + abs(i["q"]) for i in infos) == 0.0
+    assert all(i["current_u"] == 0.0 for i in infos) and np.std(held) > 0.01
+
+
+def test_varying_current_is_the_requested_gauss_markov_process() -> None:
+    """The deviation from the mean current: stationary at the start (d_0 / sigma standard normal over
+    episodes) and Gauss-Markov, ``d_{k+1} = a d_k + sigma sqrt(1 - a^2) n_k`` with white standard
+    normal innovations n_k (each test two-sided at ALPHA), ``a = exp(-dt / tau)``."""
+    mean, sigma, tau, dt = (0.3, -0.1), (0.2, 0.05), 4.0, 0.05
+    kwargs = {"current": mean, "current_variation": sigma, "current_time_constant": tau, "neutrally_buoyant": True}
+    venv = gym.make_vec("DivePlane-v0", num_envs=64, depth=0.0, duration=30.0, max_depth_error=1000.0, **kwargs)
+    _, info = venv.reset(seed=0)
+    rows = [(info["current_u"], info["current_w"])]
+    for _ in range(venv.unwrapped.n_steps - 1):
+        _, _, term, trunc, info = venv.step(np.zeros((64, 1), dtype=np.float32))
+        assert not (term.any() or trunc.any())
+        rows.append((info["current_u"], info["current_w"]))
+    d = np.array(rows) - np.array(mean)[None, :, None]  # (steps, component, rows)
+    a = math.exp(-dt / tau)
+    for j, name in enumerate(("horizontal", "vertical")):
+        innovations = (d[1:, j] - a * d[:-1, j]) / (sigma[j] * math.sqrt(1 - a * a))  # (steps - 1, rows)
+        assert_white_noise(innovations.T.ravel(), 1.0, f"{name} innovations")
+        # the decay, by least squares of d_{k+1} on d_k (standard error sigma sqrt(1 - a^2) / ||d_k||)
+        fit = np.sum(d[1:, j] * d[:-1, j]) / np.sum(d[:-1, j] ** 2)
+        se = sigma[j] * math.sqrt(1 - a * a) / math.sqrt(np.sum(d[:-1, j] ** 2))
+        assert abs(fit - a) < stats.norm.ppf(1 - ALPHA / 2) * se, f"{name} decay"
+    starts = gym.make_vec("DivePlane-v0", num_envs=4000, depth=0.0, **kwargs).reset(seed=1)[1]
+    for j, key in enumerate(("current_u", "current_w")):
+        z = (starts[key] - mean[j]) / sigma[j]
+        n = len(z)
+        assert abs(z.mean()) < stats.norm.ppf(1 - ALPHA / 2) / math.sqrt(n), key
+        chi2 = (n - 1) * z.var(ddof=1)
+        assert stats.chi2.ppf(ALPHA / 2, n - 1) < chi2 < stats.chi2.ppf(1 - ALPHA / 2, n - 1), key

@@ -25,6 +25,7 @@ def test_parse_sweep_levels_and_env_keywords() -> None:
     assert parse_sweep("fin_rate_limit=off,0.5").env_kwargs(None) == {}
     assert parse_sweep("measurement_delay=0,1,2").env_kwargs(2) == {"measurement_delay": 2}
     assert parse_sweep("current.vertical=0,0.2").env_kwargs(0.2) == {"current": (0.0, 0.2)}
+    assert parse_sweep("current_variation.horizontal=0,0.1").env_kwargs(0.1) == {"current_variation": (0.1, 0.0)}
     assert Sweep.level_text(None) == "off" and Sweep.level_text(0.05) == "0.05"
 
 
@@ -36,6 +37,7 @@ def test_parse_sweep_levels_and_env_keywords() -> None:
         ("sensor_noise.z=0,0", "given twice"),
         ("current=0,0.1", "give a component"),
         ("current.up=0,0.1", "components"),
+        ("current_variation=0,0.1", "give a component"),
         ("1x=0", "AXIS=LEVEL"),
     ],
 )

@@ -26,9 +26,13 @@ from auv_envs.tasks.dive_plane import (
     actuate,
     advance,
     cos_sin,
+    current_next,
+    current_noise,
+    current_start,
     distance_step,
     fin_input,
     info,
+    interval_current,
     make_config,
     observation,
     outcome,
@@ -133,6 +137,8 @@ class DivePlaneEnv(TaskEnv):
     | fin_rate_limit     | None           | R [rad/s]: the applied fin changes by at most R dt per step    |
     | fin_time_constant  | 0 s            | tau [s]: first-order stern-plane servo (0: none)               |
     | current            | None           | ``(u_c, w_c)`` [m/s]: earth-frame water velocity (z down)      |
+    | current_variation  | None           | ``(s_u, s_w)`` [m/s]: std of a Gauss-Markov current deviation  |
+    | current_time_constant | 60 s        | tau [s] of that deviation's correlation ``exp(-t / tau)``      |
     | config             | None           | a :class:`~auv_envs.tasks.dive_plane.DivePlaneConfig` (alone)   |
     | render_mode        | None           | ``"rgb_array"``: depth vs command, fin angle, X-depth track     |
 
@@ -169,6 +175,14 @@ class DivePlaneEnv(TaskEnv):
       Hydrodynamics and Motion Control, 2011, chapter on ocean currents), and the kinematics gain the current:
       ``zdot = w cos(theta) - U sin(theta) + w_c``, ``Xdot = U cos(theta) + w sin(theta) + u_c``.
       Components in [-5, 5] m/s.
+    * Slowly varying current (``current_variation``): the water velocity is ``current`` plus a
+      first-order Gauss-Markov deviation per component, held over each interval and updated
+      exactly between them, ``d_{k+1} = a d_k + s sqrt(1 - a^2) n_k`` with ``a = exp(-dt / tau)``,
+      ``n_k`` standard normal, ``d_0 = s n_0`` (stationary from the start); the same relative-
+      velocity kinematics as above, the current's acceleration (of order s / tau) neglected
+      (Fossen's slowly varying current). Its noise key is the episode's last uniform draw, after
+      the sensor stage's. ``info`` then holds ``current_u`` and ``current_w`` [m/s], the water
+      velocity from that sample on. Standard deviations in [0, 5] m/s, ``tau`` in (0, 1e4] s.
     * What a policy may use: the observation only. ``task.nominal_model`` stays the nominal plant
       (no noise, delay, actuator or current model); ``info`` holds the true state, for metrics.
 
@@ -219,6 +233,9 @@ class DivePlaneEnv(TaskEnv):
         self._sequence = None if task.reference_sequence is None else task.reference_sequence.tolist()
         self._sensor = FloatSensor(task.sensor) if task.sensor.active else None
         self._fin = 0.0  # the fin angle applied over the previous interval (actuator stage)
+        # A varying current: its deviation over the coming interval and the episode's normals per step.
+        self._deviation: tuple[float, float] | None = None
+        self._current_noise: tuple[list[float], list[float]] = ([], [])
         self._start_episode(task.command if task.command != "random" else 0.0)
 
     def __getattr__(self, name: str) -> Any:
@@ -279,7 +296,12 @@ class DivePlaneEnv(TaskEnv):
         x = self._x
         measured = x if self._sensor is None else self._sensor.start(episode.sensor[0], x)
         extra = (0.0, False) if task.actuator_active else (None, None)
-        return observation(measured, r, self._U), info(task, 0, x, r, 0.0, False, self._U, 0.0, *extra)
+        if task.current_variation is not None:  # the normals of every step, at once (one NumPy call)
+            nu, nw = current_noise(episode.current_key, np.arange(task.n_steps + 1)).tolist()
+            self._current_noise = (nu, nw)
+            self._deviation = current_start(task, (nu[0], nw[0]))
+        current = interval_current(task, self._deviation)
+        return observation(measured, r, self._U), info(task, 0, x, r, 0.0, False, self._U, 0.0, *extra, current)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = scalar_action(action)
@@ -293,18 +315,24 @@ class DivePlaneEnv(TaskEnv):
             delta, limited = actuate(task, command, self._fin)
             self._fin = delta
         x0 = self._x
-        self._x = x = advance(task, x0, delta, self._c)
+        current = interval_current(task, self._deviation)
+        self._x = x = advance(task, x0, delta, self._c, current)
         cs = cos_sin(x[3])
-        self._X = X = distance_step(task, self._X, self._U, x0[0], self._cs, x[0], cs)
+        self._X = X = distance_step(task, self._X, self._U, x0[0], self._cs, x[0], cs, current)
         self._cs = cs
         self._k = k = self._k + 1
+        if self._deviation is not None:
+            nu, nw = self._current_noise
+            self._deviation = current_next(task, self._deviation, (nu[k], nw[k]))
+            current = interval_current(task, self._deviation)
         r = self._r[k]
         reward, terminated, truncated = outcome(task, x, r, a, k)
         self._done = terminated or truncated
         if self.render_mode is not None:
             self._history.append((k * self.T, x[2], r, delta, X))
         obs = observation(x if self._sensor is None else self._sensor.measure(x, k), r, self._U)
-        return obs, reward, terminated, truncated, info(task, k, x, r, delta, saturated, self._U, X, command, limited)
+        step_info = info(task, k, x, r, delta, saturated, self._U, X, command, limited, current)
+        return obs, reward, terminated, truncated, step_info
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:

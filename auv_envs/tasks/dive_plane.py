@@ -53,7 +53,7 @@ from auv_envs.tasks.dive_plane_settings import (
     DivePlaneConfig,
     make_config,
 )
-from auv_envs.tasks.sensors import SensorSpec, sensor_spec
+from auv_envs.tasks.sensors import SensorSpec, episode_keys, sensor_spec, standard_normal_pairs
 from auv_envs.trig import cos_sin_from_half_angle
 from auv_envs.units import DEG
 
@@ -75,9 +75,13 @@ __all__ = [
     "actuate",
     "advance",
     "cos_sin",
+    "current_next",
+    "current_noise",
+    "current_start",
     "distance_step",
     "fin_input",
     "info",
+    "interval_current",
     "make_config",
     "observation",
     "outcome",
@@ -122,6 +126,7 @@ class Episodes(NamedTuple):
     U: np.ndarray  #: speeds (m,) [m/s]
     depth: np.ndarray | None  #: constant depth commands (m,) [m] for depth="random", else None
     sensor: np.ndarray | None = None  #: the sensor stage's uniforms (m, sensor.draws) (None: stage off)
+    current_key: np.ndarray | None = None  #: noise keys (m,) uint64 of a varying current (None: constant)
 
 
 class DivePlaneTask:
@@ -193,6 +198,16 @@ class DivePlaneTask:
         self.actuator_active = self.fin_step_limit is not None or self.servo_decay is not None
         #: Earth-frame current (horizontal, vertical) [m/s] or None.
         self.current = c.current
+        #: Slowly varying current: the stationary standard deviations (horizontal, vertical) [m/s]
+        #: of its first-order Gauss-Markov deviation from ``current`` (None: constant), the decay
+        #: exp(-dt / tau) over an interval and the innovation gains sigma sqrt(1 - decay^2); the
+        #: noise key is the episode's last uniform.
+        self.current_variation = c.current_variation
+        if c.current_variation is not None:
+            self.current_decay = math.exp(-c.dt / c.current_time_constant)
+            root = math.sqrt(-math.expm1(-2.0 * c.dt / c.current_time_constant))  # 1 - decay^2, accurately
+            self.current_gains = (root * c.current_variation[0], root * c.current_variation[1])
+            self.draws += 1
 
     @property
     def unwrapped(self) -> DivePlaneTask:
@@ -235,8 +250,12 @@ class DivePlaneTask:
             d = self.config.depth_range
             depth = -d + (d - -d) * u[:, j]
             j += 1
-        sensor = u[:, j : j + self.sensor.draws] if self.sensor.active else None
-        return Episodes(coefficients, factors, U, depth, sensor)
+        sensor = None
+        if self.sensor.active:
+            sensor = u[:, j : j + self.sensor.draws]
+            j += self.sensor.draws
+        key = episode_keys(u[:, j]) if self.current_variation is not None else None
+        return Episodes(coefficients, factors, U, depth, sensor, key)
 
     def true_model(self, factors: np.ndarray | None, U: float) -> RemusDivePlaneModel:
         """The true plant of an episode with ``factors`` (14,) (None: the fixed one) at speed ``U``."""
@@ -288,23 +307,54 @@ def actuate(task: DivePlaneTask, command: Any, previous: Any) -> tuple[Any, Any]
     return previous + change, limited
 
 
-def advance(task: DivePlaneTask, x: Any, delta: Any, plant: Any) -> Any:
+def advance(task: DivePlaneTask, x: Any, delta: Any, plant: Any, current: tuple | None) -> Any:
     """The state after one control interval of RK4 with the fin angle ``delta`` held: ``x`` four
     floats and ``plant`` the 19 coefficients as floats (one row), or ``x`` one ``(4, n)`` array and
-    ``plant`` a :class:`~auv_envs.models.remus.RowPlants` (rows). Every other stage unpacks
-    ``w, q, z, theta = x`` and so takes either."""
+    ``plant`` a :class:`~auv_envs.models.remus.RowPlants` (rows). ``current`` is the interval's
+    earth-frame water velocity ``(u_c, w_c)`` (:func:`interval_current`; None: still water). Every
+    other stage unpacks ``w, q, z, theta = x`` and so takes either."""
     step = step_rows if isinstance(plant, RowPlants) else step_interval
     x = step(x, delta, task.T, task.substeps, plant)
-    if task.current is not None:
-        # A constant earth-frame current (u_c, w_c): the state's w and U are relative to the water
-        # (Fossen's relative-velocity form, exact for a constant irrotational current), and the
-        # depth rate gains w_c (zdot = w cos theta - U sin theta + w_c). z does not feed back into
-        # the dynamics, so the drift w_c T is added exactly after the step.
-        drift = task.current[1] * task.T
+    if current is not None:
+        # An irrotational earth-frame current (u_c, w_c), constant over the interval: the state's w
+        # and U are relative to the water (Fossen's relative-velocity form, exact for a constant
+        # current; for a slowly varying one the current's acceleration is neglected), and the depth
+        # rate gains w_c (zdot = w cos theta - U sin theta + w_c). z does not feed back into the
+        # dynamics, so the drift w_c T is added exactly after the step.
+        drift = current[1] * task.T
         if isinstance(x, tuple):
             return (x[0], x[1], x[2] + drift, x[3])
         x[2] += drift
     return x
+
+
+# ----------------------------------------------------------------------------- varying current
+def current_noise(keys: np.ndarray, steps: Any) -> np.ndarray:
+    """The standard normal pairs (float64, ``(2, ...)``: horizontal, vertical) driving a varying
+    current at ``steps`` of the episodes ``keys`` (the sensor stage's counter-based generator)."""
+    return standard_normal_pairs(keys, steps).astype(float)
+
+
+def current_start(task: DivePlaneTask, noise: tuple) -> tuple[Any, Any]:
+    """The deviation ``d_0 = sigma n_0`` of the first interval (stationary start), from step 0's normals."""
+    su, sw = task.current_variation
+    return su * noise[0], sw * noise[1]
+
+
+def current_next(task: DivePlaneTask, deviation: tuple, noise: tuple) -> tuple[Any, Any]:
+    """``d_{k+1} = a d_k + sigma sqrt(1 - a^2) n_{k+1}``: the exact first-order Gauss-Markov
+    (Ornstein-Uhlenbeck) update over one interval, per component (floats or rows)."""
+    a, (gu, gw) = task.current_decay, task.current_gains
+    return a * deviation[0] + gu * noise[0], a * deviation[1] + gw * noise[1]
+
+
+def interval_current(task: DivePlaneTask, deviation: tuple | None) -> tuple | None:
+    """The water velocity ``(u_c, w_c)`` [m/s] held over an interval: ``current`` plus the varying
+    current's ``deviation`` (None: the constant ``current``, None for still water)."""
+    if deviation is None:
+        return task.current
+    mu, mw = task.current if task.current is not None else (0.0, 0.0)
+    return mu + deviation[0], mw + deviation[1]
 
 
 def cos_sin(theta: Any) -> tuple[Any, Any]:
@@ -316,12 +366,14 @@ def cos_sin(theta: Any) -> tuple[Any, Any]:
     return c, s
 
 
-def distance_step(task: DivePlaneTask, X: Any, U: Any, w0: Any, cs0: tuple, w1: Any, cs1: tuple) -> Any:
+def distance_step(
+    task: DivePlaneTask, X: Any, U: Any, w0: Any, cs0: tuple, w1: Any, cs1: tuple, current: tuple | None
+) -> Any:
     """Earth-fixed horizontal distance after a step: speed ``U cos(theta) + w sin(theta)``,
     trapezoidal rule between the step's ends (a diagnostic, for the track figure), plus the
-    horizontal current's drift ``u_c T``."""
+    interval's horizontal current drift ``u_c T``."""
     X = X + 0.5 * task.T * (U * cs0[0] + w0 * cs0[1] + U * cs1[0] + w1 * cs1[1])
-    return X if task.current is None else X + task.current[0] * task.T
+    return X if current is None else X + current[0] * task.T
 
 
 def outcome(task: DivePlaneTask, x: tuple, r: Any, a: Any, k: Any) -> tuple[Any, Any, Any]:
@@ -375,10 +427,13 @@ def info(
     X: Any,
     command: Any = None,
     limited: Any = None,
+    current: tuple | None = None,
 ) -> dict[str, Any]:
     """The ``info`` fields of a state (SI units and radians; ``fin_angle_deg`` in degrees): the true
     state, whatever the sensor stage makes of it. With the actuator stage on, ``fin_angle`` is the
-    applied angle, ``fin_command`` the commanded one and ``fin_rate_limited`` the rate limit's flag."""
+    applied angle, ``fin_command`` the commanded one and ``fin_rate_limited`` the rate limit's flag.
+    With a varying current, ``current_u`` and ``current_w`` [m/s] are the water velocity from this
+    sample on (held over the next interval)."""
     w, q, z, th = x
     out = {
         "time": k * task.T,
@@ -397,4 +452,6 @@ def info(
     if command is not None:
         out["fin_command"] = command
         out["fin_rate_limited"] = limited
+    if task.current_variation is not None:
+        out["current_u"], out["current_w"] = current
     return out

@@ -43,6 +43,8 @@ SENSOR_BOUNDS = {"w": 5.0, "q": 5.0, "z": 100.0, "theta": 1.0}
 MAX_FIN_RATE = 100.0
 MAX_TIME_CONSTANT = 100.0
 MAX_CURRENT = 5.0
+#: Largest time constant of the slowly varying current [s].
+MAX_CURRENT_TIME_CONSTANT = 1e4
 
 
 # ----------------------------------------------------------------------------- settings
@@ -81,6 +83,8 @@ class DivePlaneConfig(EnvSettings):
     fin_rate_limit: float | None = None
     fin_time_constant: float = 0.0
     current: tuple[float, float] | None = None
+    current_variation: tuple[float, float] | None = None
+    current_time_constant: float = 60.0
 
     def __post_init__(self) -> None:
         put = object.__setattr__
@@ -153,6 +157,19 @@ class DivePlaneConfig(EnvSettings):
             check_real("fin_time_constant", self.fin_time_constant, 0.0, MAX_TIME_CONSTANT, unit="s"),
         )
         put(self, "current", _current(self.current))
+        put(self, "current_variation", _current(self.current_variation, "current_variation", signed=False))
+        put(
+            self,
+            "current_time_constant",
+            check_real(
+                "current_time_constant",
+                self.current_time_constant,
+                0.0,
+                MAX_CURRENT_TIME_CONSTANT,
+                low_open=True,
+                unit="s",
+            ),
+        )
 
     @classmethod
     def from_scenario(cls, name: str, **overrides: Any) -> DivePlaneConfig:
@@ -182,15 +199,16 @@ class DivePlaneConfig(EnvSettings):
         return max(1, int(round(self.duration / self.dt)))
 
 
-def _current(current: Any) -> tuple[float, float] | None:
+def _current(current: Any, name: str = "current", signed: bool = True) -> tuple[float, float] | None:
+    """A (horizontal, vertical) pair [m/s] (``signed=False``: standard deviations, >= 0); None for (0, 0)."""
     if current is None:
         return None
+    what = "earth-frame water velocity" if signed else "standard deviations of the earth-frame water velocity"
     if isinstance(current, str | bytes | dict) or np.shape(current) != (2,):
-        raise SettingError(
-            f"current must be None or (horizontal, vertical) earth-frame water velocity [m/s], got {current!r}"
-        )
+        raise SettingError(f"{name} must be None or (horizontal, vertical) {what} [m/s], got {current!r}")
+    low = -MAX_CURRENT if signed else 0.0
     uc, wc = (
-        check_real(f"current {n}", v, -MAX_CURRENT, MAX_CURRENT, unit="m/s")
+        check_real(f"{name} {n}", v, low, MAX_CURRENT, unit="m/s")
         for n, v in zip(("horizontal", "vertical"), current, strict=True)
     )
     return None if uc == 0.0 and wc == 0.0 else (uc, wc)

@@ -24,9 +24,13 @@ from auv_envs.tasks.dive_plane import (
     actuate,
     advance,
     cos_sin,
+    current_next,
+    current_noise,
+    current_start,
     distance_step,
     fin_input,
     info,
+    interval_current,
     make_config,
     observation,
     outcome,
@@ -104,6 +108,13 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._next_coefficients = np.zeros((n, N_COEFFICIENTS)) if task.per_episode_plants else None
         self._next_depth = self._depth.copy()
         self._ready = np.zeros(n, dtype=bool)  # rows whose next episode is drawn
+        # A varying current: each row's noise key and deviation over the coming interval (new
+        # arrays at every step and reset: info hands out the current), the next episodes' keys.
+        self._current_keys = np.zeros(n, dtype=np.uint64)
+        self._next_current_keys = np.zeros(n, dtype=np.uint64)
+        self._deviation: tuple[np.ndarray, np.ndarray] | None = None
+        if task.current_variation is not None:
+            self._deviation = (np.zeros(n), np.zeros(n))
         self._ready_version = self._streams.version.copy()
 
     # ------------------------------------------------------------------ per-row episodes
@@ -120,6 +131,8 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             self._next_depth[rows] = episode.depth
         if self._sensor is not None and task.sensor.draws:
             self._sensor.prepare(rows, episode.sensor)
+        if episode.current_key is not None:
+            self._next_current_keys[rows] = episode.current_key
         self._ready[rows] = True
         self._ready_version[rows] = self._streams.version[rows]
 
@@ -141,6 +154,12 @@ class DivePlaneVectorEnv(NativeVectorEnv):
                 self._depth = self._depth.copy()  # arrays handed out in info stay unchanged
                 self._depth[rows] = self._next_depth[rows]
             self._ready[rows] = False
+            if self._deviation is not None:
+                keys = self._current_keys[rows] = self._next_current_keys[rows]
+                start = current_start(task, current_noise(keys, 0))
+                self._deviation = tuple(d.copy() for d in self._deviation)  # info's arrays stay unchanged
+                for d, d0 in zip(self._deviation, start, strict=True):
+                    d[rows] = d0
         x0 = task.initial_state
         self._x[:, rows] = np.array(x0)[:, None]
         self._cs[0][rows] = math.cos(x0[3])
@@ -175,13 +194,16 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             delta, self._limited = actuate(task, delta, self._fin)
             self._fin = delta.copy()
         x0 = self._x
+        current = interval_current(task, self._deviation)
         with np.errstate(over="ignore", invalid="ignore"):  # a runaway row ends non-finite: outcome() ends it
-            self._x = x = advance(task, x0, delta, self._plants)
+            self._x = x = advance(task, x0, delta, self._plants, current)
             cs = cos_sin(x[3])
-            self._X = distance_step(task, self._X, self._U, x0[0], self._cs, x[0], cs)
+            self._X = distance_step(task, self._X, self._U, x0[0], self._cs, x[0], cs, current)
             self._k = k = self._k + 1
             self._r_k = r = self._reference()
             reward, terminated, truncated = outcome(task, x, r, a, k)
+        if self._deviation is not None:  # before the restarts below, which draw their rows' d_0
+            self._deviation = current_next(task, self._deviation, current_noise(self._current_keys, k))
         self._cs = cs
         if self._sensor is not None:
             self._sensor.record(x, k)
@@ -205,6 +227,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             return {}
         x = tuple(v.copy() for v in self._x)  # the state arrays stay the env's
         extra = (self._command, self._limited) if self.task.actuator_active else (None, None)
+        current = interval_current(self.task, self._deviation)
         return self._with_masks(
-            info(self.task, self._k, x, self._r_k, delta, saturated, self._U.copy(), self._X, *extra), mask
+            info(self.task, self._k, x, self._r_k, delta, saturated, self._U.copy(), self._X, *extra, current), mask
         )

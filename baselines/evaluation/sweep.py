@@ -7,7 +7,8 @@ level (the sensor draws come after the plant's, so the plants are the same at ev
 
 An axis is an env keyword (``measurement_delay``, ``fin_rate_limit``, ``bias_rate_limit``, ...)
 or ``KEYWORD.FIELD`` for a per-field keyword (``sensor_noise.z``, ``sensor_bias.psi``: the level
-is the field's value) or a component of the current (``current.horizontal``, ``current.vertical``).
+is the field's value) or a component of the current (``current.horizontal``, ``current.vertical``)
+or of its variation (``current_variation.vertical``: the Gauss-Markov standard deviation).
 A level is a number or ``off`` (the keyword not given: e.g. no rate limit). Every level is checked
 against the environment of every selected scenario before anything runs (an unknown axis or a bad
 level is a usage error naming the valid keywords or the bad value).
@@ -38,6 +39,8 @@ COMPLETION = "completion_rate"
 SWEEP_METRICS = (*METRIC_NAMES, COMPLETION)
 OFF = "off"
 _CURRENT = ("horizontal", "vertical")
+#: Keywords that are (horizontal, vertical) pairs: an axis sweeps one component, the other is 0.
+_PAIRS = ("current", "current_variation")
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,8 @@ class Sweep:
             return {}
         if self.field is None:
             return {self.keyword: level}
-        if self.keyword == "current":
-            return {"current": tuple(level if c == self.field else 0.0 for c in _CURRENT)}
+        if self.keyword in _PAIRS:
+            return {self.keyword: tuple(level if c == self.field else 0.0 for c in _CURRENT)}
         return {self.keyword: {self.field: level}}
 
     @staticmethod
@@ -71,10 +74,10 @@ def parse_sweep(text: str) -> Sweep:
     keyword, dot, field = axis.partition(".")
     if not sep or not keyword.isidentifier() or (dot and not field.isidentifier()):
         raise UsageError(f"--sweep expects AXIS=LEVEL,LEVEL,... (AXIS a keyword or KEYWORD.FIELD), got {text!r}")
-    if keyword == "current" and dot and field not in _CURRENT:
-        raise UsageError(f"--sweep {axis}: the current's components are {', '.join(_CURRENT)}")
-    if keyword == "current" and not dot:
-        raise UsageError("--sweep current: give a component, current.horizontal or current.vertical [m/s]")
+    if keyword in _PAIRS and dot and field not in _CURRENT:
+        raise UsageError(f"--sweep {axis}: the components of {keyword} are {', '.join(_CURRENT)}")
+    if keyword in _PAIRS and not dot:
+        raise UsageError(f"--sweep {keyword}: give a component, {keyword}.horizontal or {keyword}.vertical [m/s]")
     levels: list[float | int | None] = []
     for item in values.split(","):
         item = item.strip()
