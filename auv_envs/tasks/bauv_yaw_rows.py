@@ -148,7 +148,8 @@ class BAUVYawRows(_Stepper):
         """Rows ``rows`` step the plants ``maps`` (m = len(rows)) from now on (needs ``per_row_plants``)."""
         P, W = self.layout(maps)
         self.P[:, :, rows] = P[:, :, INPUT_ROWS].transpose(1, 2, 0)
-        self.W[:, :, rows] = W.transpose(1, 2, 0)
+        if self.wave_omegas:  # without a wave W is zeros and never read
+            self.W[:, :, rows] = W.transpose(1, 2, 0)
         self.load_slope[:, rows] = maps.load_slope.T
         self.load_offset[:, rows] = maps.load_offset.T
         if maps.factors is not None:
@@ -159,7 +160,8 @@ class BAUVYawRows(_Stepper):
     def copy_plants(self, rows: np.ndarray, source: BAUVYawRows, source_rows: np.ndarray) -> None:
         """Rows ``rows`` take over the plants of ``source_rows`` of ``source`` (same layout, per-row plants)."""
         self.P[:, :, rows] = source.P[:, :, source_rows]
-        self.W[:, :, rows] = source.W[:, :, source_rows]
+        if self.wave_omegas:
+            self.W[:, :, rows] = source.W[:, :, source_rows]
         self.load_slope[:, rows] = source.load_slope[:, source_rows]
         self.load_offset[:, rows] = source.load_offset[:, source_rows]
         if source.factors is not None:
