@@ -78,7 +78,7 @@ GOALS = (
     Goal(
         "BAUV state feedback, against the best of all baselines (goal: IQM >= 1.0, interval's lower end)",
         "bauv",
-        ("bauv-ppo-state",),
+        ("bauv-ppo-state", "bauv-sac-state"),
         BAUV_CASES,
         BAUV_BASELINES,
         "rms",
@@ -100,7 +100,7 @@ GOALS = (
         "DivePlane, settling time against the best baseline (goal: within 1.2x, IQM >= 0.833; "
         '"completed" counts the settled episodes)',
         "dive",
-        ("dive-ppo", "dive-ppo-thesis", "dive-sac"),
+        ("dive-ppo", "dive-ppo-thesis", "dive-sac", "dive-sac-norm"),
         DIVE_CASES,
         None,
         "settling",
@@ -200,7 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         for i, family in enumerate(present):
             figure = args.figures / (goal.figure if i == 0 else goal.figure.replace(".png", f"_{family}.png"))
             pooled = report(goal, folders, f"agent:{family}-seed*", args.out / f"{family}-pooled.md", figure)
-            sections.append(f"`{family}`, {len(found[family])} seeds pooled:\n\n{pooled}")
+            sections.append(
+                f"`{family}`, {len(found[family])} seed{'s' if len(found[family]) != 1 else ''} pooled:\n\n{pooled}"
+            )
             sections.append(f"![performance profile, {family}]({args.figures.name}/{figure.name})\n")
             for zip_path in found[family]:
                 seed_md = args.out / f"{zip_path.stem}-report.md"
