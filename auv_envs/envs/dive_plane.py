@@ -177,7 +177,7 @@ class DivePlaneEnv(TaskEnv):
       Components in [-5, 5] m/s.
     * Slowly varying current (``current_variation``): the water velocity is ``current`` plus a
       first-order Gauss-Markov deviation per component, held over each interval and updated
-      exactly between them, ``d_{k+1} = a d_k + s sqrt(1 - a^2) n_k`` with ``a = exp(-dt / tau)``,
+      exactly between them, ``d_{k+1} = a d_k + s sqrt(1 - a^2) n_{k+1}`` with ``a = exp(-dt / tau)``,
       ``n_k`` standard normal, ``d_0 = s n_0`` (stationary from the start); the same relative-
       velocity kinematics as above, the current's acceleration (of order s / tau) neglected
       (Fossen's slowly varying current). Its noise key is the episode's last uniform draw, after
