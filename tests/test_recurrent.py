@@ -196,7 +196,7 @@ def test_ppo_and_recurrent_zips_are_told_apart(run_dir: Path, tmp_path: Path) ->
 
 def test_missing_sb3_contrib_gives_the_install_command(run_dir: Path, monkeypatch, capsys, tmp_path: Path) -> None:
     monkeypatch.setitem(sys.modules, "sb3_contrib", None)  # `import sb3_contrib` now raises ImportError
-    with pytest.raises(agents.MissingDependencyError, match=r"needs the sb3-contrib package.*\.\[recurrent\]"):
+    with pytest.raises(agents.MissingDependencyError, match=r"needs the sb3-contrib package.*\.\[contrib\]"):
         agents.algorithm_class("recurrent-ppo")
     with pytest.raises(ValueError, match="needs the sb3-contrib package"):  # the evaluation's bad-input path
         agents.load(run_dir / "model.zip")
