@@ -30,7 +30,10 @@ MONTE_CARLO = (
 
 def _cli(*args: str, registered: bool = False) -> subprocess.Popen[str]:
     """The command line in a fresh interpreter; ``registered``: with the fault-injecting test policies."""
-    code = "import sys; from baselines.evaluation import main; sys.exit(main(sys.argv[1:]))"
+    # SIGINT as Ctrl-C gives it, even when this run inherited it ignored (a job started in the
+    # background by a non-interactive shell): then Python would not raise KeyboardInterrupt.
+    code = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    code += "import sys; from baselines.evaluation import main; sys.exit(main(sys.argv[1:]))"
     if registered:
         code = "import fault_policies; fault_policies.register(); " + code
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(TESTS)])}
