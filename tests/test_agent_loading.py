@@ -220,30 +220,10 @@ def test_learned_policy_refuses_a_non_positive_control_limit() -> None:
             agents.LearnedPolicy(env, policy.model, policy.feature_map, control_limit=bad)
 
 
-@pytest.mark.parametrize("model", COMMITTED, ids=lambda p: p.stem)
-def test_committed_models_act_as_sb3_loads_them(model: Path) -> None:
-    """The safe loader gives the network that SB3's own (unpickling) loader gives for the trusted files."""
-    from stable_baselines3 import PPO
-
-    policy = agents.load(model)
-    reference = PPO.load(model, device="cpu")
-    ours, theirs = policy.model.policy.state_dict(), reference.policy.state_dict()
-    assert ours.keys() == theirs.keys()
-    for key in theirs:
-        assert bool((ours[key] == theirs[key]).all()), key
-    obs = _observations(policy)
-    np.testing.assert_array_equal(
-        policy.model.predict(obs, deterministic=True)[0], reference.predict(obs, deterministic=True)[0]
-    )
-    assert policy.model.num_timesteps == reference.num_timesteps
-    assert policy.model.observation_space == reference.observation_space
-    assert policy.model.action_space == reference.action_space
-
-
-@pytest.mark.parametrize("model", SEED_MODELS, ids=lambda p: p.stem)
-def test_committed_seed_models_load_as_their_algorithm_loads_them(model: Path) -> None:
-    """Every committed seed model (PPO, SAC, RecurrentPPO) loads safely into the network its own
-    algorithm's (unpickling) loader gives, and acts the same (the LSTM ones: from a fresh state)."""
+@pytest.mark.parametrize("model", COMMITTED + SEED_MODELS, ids=lambda p: p.stem)
+def test_committed_models_load_as_their_algorithm_loads_them(model: Path) -> None:
+    """The safe loader gives the network that SB3's own (unpickling) loader gives for the trusted
+    files: every committed model (PPO, SAC, RecurrentPPO; the LSTM ones act from a fresh state)."""
     meta = agents.read_metadata(model)
     cls = agents.algorithm_class(meta["algo"])
     policy = agents.load(model)
@@ -257,3 +237,5 @@ def test_committed_seed_models_load_as_their_algorithm_loads_them(model: Path) -
         policy.model.predict(obs, deterministic=True)[0], reference.predict(obs, deterministic=True)[0]
     )
     assert policy.model.num_timesteps == reference.num_timesteps == meta["num_timesteps"]
+    assert policy.model.observation_space == reference.observation_space
+    assert policy.model.action_space == reference.action_space
