@@ -34,7 +34,7 @@ import scipy.linalg
 import scipy.signal
 
 from auv_envs.models.uncertainty import check_uncertainty, factors_from_uniforms
-from auv_envs.models.waves import Wave, WaveDisturbance, wave_harmonics
+from auv_envs.models.waves import Wave, WaveDisturbance, wave_harmonics, wave_state
 
 __all__ = [
     "HYDRODYNAMIC_COEFFICIENTS",
@@ -438,9 +438,8 @@ def intersample_response(
     phi0 = harmonic_basis(t0, params.fin_frequency, params.n_harmonics)
     z0[3 : 3 + nh] = phi0
     z0[3 + nh : 3 + 2 * nh] = beta * phi0
-    for j, component in enumerate(components):
-        ww = 2.0 * np.pi * component.frequency * t0
-        z0[3 + 2 * nh + 2 * j : 5 + 2 * nh + 2 * j] = (math.sin(ww), math.cos(ww))
+    if components:
+        z0[3 + 2 * nh :] = wave_state(components, t0)
     xs = propagators @ z0
     t = t0 + np.linspace(0.0, T, n_points)
     force, moment = fin_force_moment(t, beta, params)
