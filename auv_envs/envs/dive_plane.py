@@ -315,7 +315,7 @@ class DivePlaneEnv(TaskEnv):
             delta, limited = actuate(task, command, self._fin)
             self._fin = delta
         x0 = self._x
-        current = task.current if self._deviation is None else interval_current(task, self._deviation)
+        current = interval_current(task, self._deviation)
         self._x = x = advance(task, x0, delta, self._c, current)
         cs = cos_sin(x[3])
         self._X = X = distance_step(task, self._X, self._U, x0[0], self._cs, x[0], cs, current)
