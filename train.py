@@ -25,7 +25,7 @@ from a saved model up to a total of ``--timesteps`` env steps, with its evaluati
 score and wall time. SIGINT/SIGTERM (Ctrl-C) finish the current rollout, save the model with its
 metadata and statistics, print the resume command and exit with 128 + the signal number. Output feedback: by
 default an MLP on a stack of 4 feature frames (:mod:`agents.features`); ``--algo recurrent-ppo`` (sb3-contrib's
-RecurrentPPO, the ``recurrent`` extra) trains an LSTM policy on one frame instead.
+RecurrentPPO, the ``contrib`` extra) trains an LSTM policy on one frame instead.
 
 Several seeds (``--seeds``, :mod:`agents.seeds`): one run per seed in ``OUT/seed-S/``, locally
 in sequence or as Ray Tune trials (``--backend ray``, :mod:`agents.raytune`), then
