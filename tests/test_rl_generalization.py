@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy import stats
+from test_statistics import scipy_iqm_interval
 
 from baselines.evaluation.plan import UsageError
 
@@ -112,13 +113,7 @@ def test_pooled_seeds_score_is_scipys_trimmed_mean_with_a_bootstrap_interval():
     point, low, high = c["iqm"]
     assert point == pytest.approx(stats.trim_mean(values, 0.25), rel=1e-12)
     assert c["runs"] == 36 and c["members"] == 3 and c["completed"] == sum(v > 0 for v in values)
-    boot = stats.bootstrap(
-        (np.array(values),),
-        lambda s, axis: stats.trim_mean(s, 0.25, axis=axis),
-        method="percentile",
-        n_resamples=20_000,
-        random_state=6,
-    ).confidence_interval
+    boot = scipy_iqm_interval(np.array(values), seed=6)
     assert low == pytest.approx(boot.low, abs=0.03) and high == pytest.approx(boot.high, abs=0.03)
     assert gen.format_cell(c) == f"{point:.2f} [{low:.2f}, {high:.2f}] {c['completed']}/36"
 

@@ -40,16 +40,22 @@ def test_probability_of_improvement_by_pair_counting():
         probability_of_improvement(x, y[:, :2])
 
 
-def test_bootstrap_interval_matches_scipy_on_one_task():
-    x = np.random.default_rng(2).normal(1.0, 0.3, size=40)
-    _, low, high = stratified_bootstrap_ci(iqm, [x[:, None]], reps=5000, seed=3)
-    ref = stats.bootstrap(
-        (x,),
+def scipy_iqm_interval(x: np.ndarray, seed: int):
+    """The independent oracle: scipy's percentile bootstrap (20 000 resamples) of the 25 %-trimmed
+    mean of one task's runs ``x``; its ``confidence_interval`` (``low``, ``high``)."""
+    return stats.bootstrap(
+        (np.asarray(x),),
         lambda s, axis: stats.trim_mean(s, 0.25, axis=axis),
         method="percentile",
         n_resamples=20_000,
-        random_state=4,
+        random_state=seed,
     ).confidence_interval
+
+
+def test_bootstrap_interval_matches_scipy_on_one_task():
+    x = np.random.default_rng(2).normal(1.0, 0.3, size=40)
+    _, low, high = stratified_bootstrap_ci(iqm, [x[:, None]], reps=5000, seed=3)
+    ref = scipy_iqm_interval(x, seed=4)
     # Monte Carlo error of a 2.5 % quantile with 5000 resamples: about 0.005 here
     assert low == pytest.approx(ref.low, abs=0.02) and high == pytest.approx(ref.high, abs=0.02)
 
