@@ -8,8 +8,8 @@ import pytest
 from auv_envs.settings import SettingError
 from auv_envs.tasks.sensors import (
     BLOCK,
+    FIRST_BLOCK,
     MAX_ABS_NORMAL,
-    ROW_BLOCK,
     FloatSensor,
     RowSensor,
     check_field_map,
@@ -151,11 +151,11 @@ def test_pairs_fill_the_noisy_fields_in_order() -> None:
 
 
 def test_rows_started_at_different_steps_equal_float_rows() -> None:
-    """Rows whose episodes start at different steps (inside and across the rows' noise blocks),
-    drawn ahead some steps before they start, as the vector env does: each equals a FloatSensor."""
+    """Rows whose episodes start at different steps (and across the single env's first noise
+    block), drawn ahead before they start, as the vector env does: each equals a FloatSensor."""
     s = spec({"a": 0.1, "b": 0.2, "c": 0.3}, {"a": 0.2}, 1)
-    n, steps = 4, 5 * ROW_BLOCK + 3
-    lengths = [3, ROW_BLOCK, ROW_BLOCK + 1, 2 * ROW_BLOCK - 1]  # row i restarts every lengths[i] steps
+    n, steps = 4, 2 * FIRST_BLOCK + 9
+    lengths = [3, 8, 9, FIRST_BLOCK + 1]  # row i restarts every lengths[i] steps
     values = signals(steps, n, seed=2)
     rng = np.random.default_rng(3)
     rows, singles = RowSensor(s, n), [FloatSensor(s) for _ in range(n)]

@@ -35,9 +35,9 @@ integer arithmetic or correctly rounded, so every path gets the same numbers.
 :class:`FloatSensor` is the stage for one row on Python floats (the single env: a NumPy call
 costs more than the whole expression; it computes the noise of a block of steps at once:
 :data:`FIRST_BLOCK` at a reset, then doubling up to :data:`BLOCK`), :class:`RowSensor` for
-``(n,)`` arrays of rows (the vector env: :data:`ROW_BLOCK` steps of every row at once, and the
-first steps of the next episodes when they are drawn ahead); both evaluate the same sums in the
-same order, so they agree bit for bit.
+``(n,)`` arrays of rows (the vector env: every row's step at once, and the first step of the
+next episodes when they are drawn ahead); both evaluate the same sums in the same order, so they
+agree bit for bit.
 """
 
 from __future__ import annotations
@@ -57,7 +57,6 @@ __all__ = [
     "FIRST_BLOCK",
     "MAX_ABS_NORMAL",
     "MAX_DELAY",
-    "ROW_BLOCK",
     "FloatSensor",
     "RowSensor",
     "SensorSpec",
@@ -71,8 +70,6 @@ __all__ = [
 #: episodes are shorter; the cost of a block is mostly per call), then doubling up to BLOCK.
 FIRST_BLOCK = 32
 BLOCK = 256
-#: Steps of noise the vector env computes at once for every row.
-ROW_BLOCK = 8
 #: Largest measurement delay [decision intervals].
 MAX_DELAY = 1000
 _SEED_SCALE = float(2**53)  # a uniform in [0, 1) has 53 random bits: the noise generator's seed
@@ -324,12 +321,10 @@ class RowSensor:
     of some rows (ahead of their reset, or just before), :meth:`start` begins them, :meth:`record`
     once per step for every row, :meth:`observed` for the current observed fields.
 
-    The noise is computed for :data:`ROW_BLOCK` steps of every row at once (from each row's key
-    and step counter ``k``, as the single env computes it); :meth:`prepare` computes the first
-    ``ROW_BLOCK`` steps of the next episodes, and :meth:`start` puts them in the place of the
-    block's remaining steps of the rows it starts. So :meth:`record` must see every row's steps
-    in order: once per step, ``k`` one more than at the last record, or 1 after a :meth:`start`
-    (as the vector envs step)."""
+    :meth:`record` computes the noise of every row's step ``k`` from its key (one hash per pair of
+    noisy fields and row), as the single env computes it; :meth:`prepare` computes the next
+    episodes' step-0 noise (the reset's measurement). Nothing else is per episode: a reset only
+    switches the row's key, so short episodes (random actions) cost no more than long ones."""
 
     def __init__(self, spec: SensorSpec, n: int) -> None:
         self.spec = spec
@@ -347,47 +342,31 @@ class RowSensor:
         # per row and pair q, K + q G (the hash input at step 0); the next episodes' ones
         self._keys = np.zeros((p, n), dtype=np.uint64)
         self._next_keys = np.zeros((p, n), dtype=np.uint64)
+        self._next_noise = np.zeros((c, n), dtype=np.float32)  # the next episodes' step-0 noise
         self._pair_offsets = (np.arange(p, dtype=np.uint64) * _GOLDEN)[:, None]
         self._stride = np.uint64(p * _GOLDEN_INT & _MASK64)  # one step: P G
-        b = ROW_BLOCK
-        self._steps = np.arange(b, dtype=np.uint64)[:, None]  # a block's steps from its first
-        self._block = np.empty((b, 2 * p, n), dtype=np.float32)  # float32(std) z, steps of the block
-        self._used = b  # steps of the block recorded (all: the next record computes a block)
-        self._next_block = np.zeros((b, c, n), dtype=np.float32)  # the next episodes' steps 0 .. b-1
-        self._next_index = (np.arange(b * c) * n).reshape(b, c, 1)  # flat index of [step, field, 0]
-        self._block_k = np.empty((b, n), dtype=np.uint64)
-        self._block_x = np.empty((b, p, n), dtype=np.uint64)
-        self._buffers = _Buffers((b, p, n))
+        self._step_k = np.empty(n, dtype=np.uint64)
+        self._x = np.empty((p, n), dtype=np.uint64)
+        self._noise = np.empty((2 * p, n), dtype=np.float32)
+        self._buffers = _Buffers((p, n))
 
     def _scaled(self, x: np.ndarray, out: np.ndarray, buffers: _Buffers | None = None) -> np.ndarray:
-        """float32(std) z ``(steps, 2P, rows)`` (noisy field 2q + e) of the hash inputs ``x``
-        ``(steps, P, rows)`` into ``out``."""
-        pairs = _normal_pairs(x, buffers)  # (cos/sin, steps, pair, rows)
-        steps, p, rows = x.shape
-        np.multiply(pairs.transpose(1, 2, 0, 3), self._std, out=out.reshape(steps, p, 2, rows))
+        """float32(std) z ``(2P, rows)`` (noisy field 2q + e) of the hash inputs ``x`` ``(P, rows)``."""
+        pairs = _normal_pairs(x, buffers)  # (cos/sin, pair, rows)
+        p, rows = x.shape
+        np.multiply(pairs.transpose(1, 0, 2), self._std, out=out.reshape(p, 2, rows))
         return out
-
-    def _refill(self, k: np.ndarray) -> None:
-        """The noise of every row's steps ``k .. k + ROW_BLOCK - 1``."""
-        kb = np.add(np.asarray(k, dtype=np.int64).view(np.uint64), self._steps, out=self._block_k)
-        kb *= self._stride
-        x = np.add(self._keys, kb[:, None, :], out=self._block_x)
-        self._scaled(x, self._block, self._buffers)
-        self._used = 0
 
     def prepare(self, rows: np.ndarray, u: np.ndarray) -> None:
         """The next episodes of ``rows`` from their sensor uniforms ``u`` ``(len(rows), draws)``: bias,
-        noise key and the noise of their first steps (used by the next :meth:`start` of these rows)."""
+        noise key and the noise of their step 0 (used by the next :meth:`start` of these rows)."""
         if self._next_bias is not None:
             self._next_bias[:, rows] = _biases(self.spec, u).T
         if self._noisy:
             keys = episode_keys(u[:, -1]) + self._pair_offsets  # (P, len(rows))
             self._next_keys[:, rows] = keys
-            x = keys + (self._steps * self._stride)[:, :, None]  # (ROW_BLOCK, P, len(rows))
-            out = np.empty((ROW_BLOCK, 2 * self._pairs, len(rows)), dtype=np.float32)
-            noise = self._scaled(x, out)[:, : len(self._noisy)]
-            # next_block[:, :, rows] = noise, by flat indices (a contiguous source: ~20x faster)
-            self._next_block.reshape(-1)[(self._next_index + rows).ravel()] = noise.ravel()
+            out = np.empty((2 * self._pairs, len(rows)), dtype=np.float32)
+            self._next_noise[:, rows] = self._scaled(keys.copy(), out)[: len(self._noisy)]
 
     def start(self, rows: np.ndarray, values: Any) -> None:
         """Begin the prepared episodes in ``rows``; ``values`` ``(fields, n)`` are the true fields of
@@ -398,14 +377,10 @@ class RowSensor:
             first += bias
         if self._noisy:
             self._keys[:, rows] = self._next_keys[:, rows]
-            noise = self._next_block[:, :, rows]
             if self._all_noisy:
-                first += noise[0]
+                first += self._next_noise[:, rows]
             else:
-                first[self._noisy] += noise[0]
-            rest = ROW_BLOCK - self._used  # the block's steps still to record: the new episode's 1, 2, ...
-            if rest:
-                self._block[self._used :, : len(self._noisy), rows] = noise[1 : 1 + rest]
+                first[self._noisy] += self._next_noise[:, rows]
         self._ring[:, :, rows] = first[None]
 
     def record(self, values: Any, k: np.ndarray) -> None:
@@ -419,10 +394,9 @@ class RowSensor:
             else:
                 np.add(values, self._bias, out=out)
             return
-        if self._used == ROW_BLOCK:
-            self._refill(k)
-        noise = self._block[self._used, : len(self._noisy)]
-        self._used += 1
+        kp = np.multiply(np.asarray(k, dtype=np.int64).view(np.uint64), self._stride, out=self._step_k)
+        x = np.add(self._keys, kp, out=self._x)
+        noise = self._scaled(x, self._noise, self._buffers)[: len(self._noisy)]
         if self._all_noisy:
             if self._bias is None:
                 np.add(values, noise, out=out)
