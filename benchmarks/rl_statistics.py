@@ -78,7 +78,7 @@ GOALS = (
     Goal(
         "BAUV state feedback, against the best of all baselines (goal: IQM >= 1.0, interval's lower end)",
         "bauv",
-        ("bauv-ppo-state", "bauv-sac-state"),
+        ("bauv-ppo-state", "bauv-sac-state", "bauv-ppo-state-bw"),
         BAUV_CASES,
         BAUV_BASELINES,
         "rms",
@@ -89,7 +89,7 @@ GOALS = (
         "BAUV output feedback, against the output-feedback baselines on the chapter-5 cases "
         "(goal: IQM >= 0.67, i.e. RMS within 1.5x)",
         "bauv",
-        ("bauv-ppo-output", "bauv-rppo-output"),
+        ("bauv-ppo-output", "bauv-rppo-output", "bauv-ppo-output-bw"),
         OUTPUT_CASES,
         OUTPUT_BASELINES,
         "rms",
@@ -100,7 +100,7 @@ GOALS = (
         "DivePlane, settling time against the best baseline (goal: within 1.2x, IQM >= 0.833; "
         '"completed" counts the settled episodes)',
         "dive",
-        ("dive-ppo", "dive-ppo-thesis", "dive-sac", "dive-sac-norm"),
+        ("dive-ppo", "dive-ppo-thesis", "dive-sac", "dive-sac-norm", "dive-tqc", "dive-sac-fw"),
         DIVE_CASES,
         None,
         "settling",

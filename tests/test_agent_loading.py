@@ -223,7 +223,7 @@ def test_learned_policy_refuses_a_non_positive_control_limit() -> None:
 @pytest.mark.parametrize("model", COMMITTED + SEED_MODELS, ids=lambda p: p.stem)
 def test_committed_models_load_as_their_algorithm_loads_them(model: Path) -> None:
     """The safe loader gives the network that SB3's own (unpickling) loader gives for the trusted
-    files: every committed model (PPO, SAC, RecurrentPPO; the LSTM ones act from a fresh state)."""
+    files: every committed model (PPO, SAC, TQC, RecurrentPPO; the LSTM ones act from a fresh state)."""
     meta = agents.read_metadata(model)
     cls = agents.algorithm_class(meta["algo"])
     policy = agents.load(model)
