@@ -100,7 +100,7 @@ GOALS = (
         "DivePlane, settling time against the best baseline (goal: within 1.2x, IQM >= 0.833; "
         '"completed" counts the settled episodes)',
         "dive",
-        ("dive-ppo", "dive-ppo-thesis", "dive-sac", "dive-sac-norm", "dive-tqc", "dive-sac-fw"),
+        ("dive-ppo", "dive-ppo-thesis", "dive-sac", "dive-sac-norm", "dive-tqc", "dive-sac-fw", "dive-sac-slow"),
         DIVE_CASES,
         None,
         "settling",

@@ -242,16 +242,19 @@ def test_resume_mismatch_is_rejected(run_dir: Path, capsys, tmp_path: Path) -> N
 
 
 def test_default_hyperparameter_files_are_valid() -> None:
-    """Every shipped file builds its algorithm's keywords for every env id it lists."""
+    """Every shipped file builds its algorithm's keywords for every env id it lists: the defaults
+    (``ALGO.yml``) and the experiments' ``--hyperparams`` files (``experiments/ALGO-....yml``)."""
     import yaml
 
     from agents.hyperparams import HYPERPARAMS_DIR, algorithm_kwargs, load_hyperparams
 
-    for file in sorted(HYPERPARAMS_DIR.glob("*.yml")):
-        algo = file.stem
+    files = [(file.stem, None, file) for file in sorted(HYPERPARAMS_DIR.glob("*.yml"))]
+    files += [(f.stem.split("-")[0], f, f) for f in sorted((HYPERPARAMS_DIR / "experiments").glob("*.yml"))]
+    assert len(files) > len(list(HYPERPARAMS_DIR.glob("*.yml")))  # the experiments are found
+    for algo, path, file in files:
         cls = agents.algorithm_class(algo)
         for env_id in yaml.safe_load(file.read_text()):
-            settings = load_hyperparams(algo, env_id)
+            settings = load_hyperparams(algo, env_id, path)
             kwargs = algorithm_kwargs(cls, settings, 1)
             assert "policy_kwargs" in kwargs and settings["n_timesteps"] > 0
 
