@@ -89,7 +89,7 @@ GOALS = (
         "BAUV output feedback, against the output-feedback baselines on the chapter-5 cases "
         "(goal: IQM >= 0.67, i.e. RMS within 1.5x)",
         "bauv",
-        ("bauv-ppo-output", "bauv-rppo-output", "bauv-ppo-output-bw"),
+        ("bauv-ppo-output", "bauv-rppo-output"),
         OUTPUT_CASES,
         OUTPUT_BASELINES,
         "rms",

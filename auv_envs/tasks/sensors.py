@@ -366,7 +366,7 @@ class RowSensor:
             keys = episode_keys(u[:, -1]) + self._pair_offsets  # (P, len(rows))
             self._next_keys[:, rows] = keys
             out = np.empty((2 * self._pairs, len(rows)), dtype=np.float32)
-            self._next_noise[:, rows] = self._scaled(keys.copy(), out)[: len(self._noisy)]
+            self._next_noise[:, rows] = self._scaled(keys, out)[: len(self._noisy)]  # hashes keys in place
 
     def start(self, rows: np.ndarray, values: Any) -> None:
         """Begin the prepared episodes in ``rows``; ``values`` ``(fields, n)`` are the true fields of
