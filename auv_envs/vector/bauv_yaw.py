@@ -40,7 +40,7 @@ from auv_envs.tasks.bauv_yaw import (
 )
 from auv_envs.tasks.bauv_yaw_rows import BAUVYawRows
 from auv_envs.tasks.sensors import RowSensor
-from auv_envs.vector.common import NativeVectorEnv, UniformStreams, parse_autoreset_mode
+from auv_envs.vector.common import DrawnAhead, NativeVectorEnv, UniformStreams, parse_autoreset_mode
 
 __all__ = ["BAUVYawVectorEnv", "parse_autoreset_mode"]
 
@@ -205,8 +205,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             BAUVYawRows(task, n, track_position=self.track_position, per_row_plants=True) if drawn else None
         )
         self._draws_per_row = np.array([self._spec_draws[s] for s in self._spec_of_row]) + task.sensor_draws
-        self._ready = self._draws_per_row == 0  # rows whose next episode is drawn (or draws nothing)
-        self._ready_version = self._streams.version.copy()
+        self._ahead = DrawnAhead(self._streams, self._draws_per_row == 0)  # rows that draw nothing: ready
         #: Plants whose maps came from the matrix exponential (BatchedNodeMaps.fallback_rows).
         self.plant_build_fallbacks = 0
 
@@ -271,8 +270,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         if random_rows:
             rr = np.concatenate(random_rows)
             self._first_chunk[rr] = self._table.evaluate(rr + n, np.zeros(len(rr)), self.T)
-        self._ready[rows] = True
-        self._ready_version[rows] = self._streams.version[rows]
+        self._ahead.drawn(rows)
 
     def _begin_episodes(self, rows: np.ndarray) -> None:
         """Start the next episode in each of ``rows`` (the single env's reset, per row).
@@ -281,7 +279,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         (or its stream was reseeded since), every row without one is drawn now, in one batch.
         The chunks due in this step (``_prefetch``) are loaded too.
         """
-        stale = ~self._ready | (self._ready_version != self._streams.version)
+        stale = self._ahead.stale()
         if stale[rows].any():
             self._prepare(np.flatnonzero(stale))
         draws = self._draws_per_row[rows] > 0
@@ -292,7 +290,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 for i in drawing.tolist():
                     self._true_models[i] = None
             self._table.copy_rows(drawing + self.num_envs, drawing)
-            self._ready[drawing] = False
+            self._ahead.used(drawing)
         self._load_chunks(rows, self._prefetch)
         self._prefetch = None
         self._rows.start(rows, self._chunk[rows, 0])

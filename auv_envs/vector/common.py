@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 from auv_envs.envs.validation import real_action_array
 
-__all__ = ["NativeVectorEnv", "UniformStreams", "parse_autoreset_mode", "reset_request"]
+__all__ = ["DrawnAhead", "NativeVectorEnv", "UniformStreams", "parse_autoreset_mode", "reset_request"]
 
 #: Uniform draws buffered per row (a BAUV reset takes at most 16, a DivePlane reset 16).
 STREAM_BUFFER = 256
@@ -282,3 +282,28 @@ class UniformStreams:
         u = self._buffer[rows[:, None], position[:, None] + self._offsets[:count]]
         self._position[rows] = position + count
         return u
+
+
+class DrawnAhead:
+    """Which rows have their next episode drawn ahead from their stream (:class:`UniformStreams`).
+
+    What a row drew before its stream was reseeded (``reset(seed=...)``) is void: the row is stale
+    again, as is a row whose drawn episode was used by a reset."""
+
+    def __init__(self, streams: UniformStreams, ready: np.ndarray) -> None:
+        self._streams = streams
+        self._ready = np.array(ready, dtype=bool)
+        self._version = streams.version.copy()
+
+    def stale(self) -> np.ndarray:
+        """Per row (bool): no valid next episode drawn."""
+        return ~self._ready | (self._version != self._streams.version)
+
+    def drawn(self, rows: np.ndarray) -> None:
+        """``rows`` have their next episode drawn from their streams as they are now."""
+        self._ready[rows] = True
+        self._version[rows] = self._streams.version[rows]
+
+    def used(self, rows: np.ndarray) -> None:
+        """``rows`` started their drawn episode: the next one is still to draw."""
+        self._ready[rows] = False

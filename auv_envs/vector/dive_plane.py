@@ -36,7 +36,7 @@ from auv_envs.tasks.dive_plane import (
     outcome,
 )
 from auv_envs.tasks.sensors import RowSensor
-from auv_envs.vector.common import NativeVectorEnv, UniformStreams
+from auv_envs.vector.common import DrawnAhead, NativeVectorEnv, UniformStreams
 
 __all__ = ["DivePlaneVectorEnv"]
 
@@ -107,7 +107,6 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._next_U = self._U.copy()
         self._next_coefficients = np.zeros((n, N_COEFFICIENTS)) if task.per_episode_plants else None
         self._next_depth = self._depth.copy()
-        self._ready = np.zeros(n, dtype=bool)  # rows whose next episode is drawn
         # A varying current: each row's noise key and deviation over the coming interval (new
         # arrays at every step and reset: info hands out the current), the next episodes' keys.
         self._current_keys = np.zeros(n, dtype=np.uint64)
@@ -115,7 +114,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         self._deviation: tuple[np.ndarray, np.ndarray] | None = None
         if task.current_variation is not None:
             self._deviation = (np.zeros(n), np.zeros(n))
-        self._ready_version = self._streams.version.copy()
+        self._ahead = DrawnAhead(self._streams, np.zeros(n, dtype=bool))
 
     # ------------------------------------------------------------------ per-row episodes
     def _prepare(self, rows: np.ndarray) -> None:
@@ -133,8 +132,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             self._sensor.prepare(rows, episode.sensor)
         if episode.current_key is not None:
             self._next_current_keys[rows] = episode.current_key
-        self._ready[rows] = True
-        self._ready_version[rows] = self._streams.version[rows]
+        self._ahead.drawn(rows)
 
     def _begin_episodes(self, rows: np.ndarray) -> None:
         """Start a new episode in each of ``rows`` (the single env's reset, per row).
@@ -144,7 +142,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
         """
         task = self.task
         if task.draws:
-            stale = ~self._ready | (self._ready_version != self._streams.version)
+            stale = self._ahead.stale()
             if stale[rows].any():
                 self._prepare(np.flatnonzero(stale))
             if task.per_episode_plants:
@@ -153,7 +151,7 @@ class DivePlaneVectorEnv(NativeVectorEnv):
             if task.command == "random":
                 self._depth = self._depth.copy()  # arrays handed out in info stay unchanged
                 self._depth[rows] = self._next_depth[rows]
-            self._ready[rows] = False
+            self._ahead.used(rows)
             if self._deviation is not None:
                 keys = self._current_keys[rows] = self._next_current_keys[rows]
                 start = current_start(task, current_noise(keys, 0))
