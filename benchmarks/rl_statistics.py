@@ -24,6 +24,7 @@ DivePlane settling time within 1.2x (IQM >= 1/1.2) of the best baseline.
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import subprocess
 import sys
@@ -60,13 +61,18 @@ PLANTS = {
 }
 
 
+#: The plant of an agent's training env (its metadata's ``env_id``).
+ENV_PLANTS = {"BAUVYaw-v0": "bauv", "DivePlane-v0": "dive"}
+
+
 @dataclass(frozen=True)
 class Goal:
-    """One goal of docs/rl.md: which agent families, against which baselines, on which cases."""
+    """One goal of docs/rl.md: which agents (by plant and observation mode), against which
+    baselines, on which cases."""
 
     title: str
     plant: str
-    families: tuple[str, ...]
+    observation: str | None  # the agents' observation mode (None: any)
     scenarios: str
     baselines: str | None  # None: every baseline of the plant's folder
     metric: str
@@ -78,7 +84,7 @@ GOALS = (
     Goal(
         "BAUV state feedback, against the best of all baselines (goal: IQM >= 1.0, interval's lower end)",
         "bauv",
-        ("bauv-ppo-state", "bauv-sac-state", "bauv-ppo-state-bw"),
+        "state",
         BAUV_CASES,
         BAUV_BASELINES,
         "rms",
@@ -89,7 +95,7 @@ GOALS = (
         "BAUV output feedback, against the output-feedback baselines on the chapter-5 cases "
         "(goal: IQM >= 0.67, i.e. RMS within 1.5x)",
         "bauv",
-        ("bauv-ppo-output", "bauv-rppo-output"),
+        "output",
         OUTPUT_CASES,
         OUTPUT_BASELINES,
         "rms",
@@ -100,7 +106,7 @@ GOALS = (
         "DivePlane, settling time against the best baseline (goal: within 1.2x, IQM >= 0.833; "
         '"completed" counts the settled episodes)',
         "dive",
-        ("dive-ppo", "dive-ppo-thesis", "dive-sac", "dive-sac-norm", "dive-tqc", "dive-sac-fw", "dive-sac-slow"),
+        None,
         DIVE_CASES,
         None,
         "settling",
@@ -111,13 +117,23 @@ GOALS = (
 
 
 def families(models: Path) -> dict[str, list[Path]]:
-    """``{family: [seed zips]}`` of ``FAMILY-seedS.zip`` files (with their metadata) in ``models``."""
+    """``{family: [seed zips]}`` of ``FAMILY-seedS.zip`` files (with their metadata) in ``models``,
+    families in name order (the first of a goal's is its figure's main one)."""
     found: dict[str, list[Path]] = {}
     for path in sorted(models.glob("*-seed*.zip")):
         match = re.fullmatch(r"(.+)-seed(\d+)", path.stem)
         if match and path.with_suffix(".json").is_file():
             found.setdefault(match.group(1), []).append(path)
-    return found
+    return dict(sorted(found.items()))  # by family name (a family before its variants: ppo-state, ppo-state-bw)
+
+
+def family_kind(zips: list[Path]) -> tuple[str, str]:
+    """``(plant, observation mode)`` of a family, from its first seed's metadata (JSON, read as data)."""
+    meta = json.loads(zips[0].with_suffix(".json").read_text())
+    env_id = meta.get("env_id")
+    if env_id not in ENV_PLANTS:
+        raise ValueError(f"{zips[0]}: env_id {env_id!r} is none of {sorted(ENV_PLANTS)}")
+    return ENV_PLANTS[env_id], (meta.get("env_kwargs") or {}).get("observation", "state")
 
 
 def run(command: list[str]) -> None:
@@ -173,6 +189,10 @@ def main(argv: list[str] | None = None) -> int:
     found = families(args.models)
     if not found:
         parser.error(f"no FAMILY-seedS.zip (+ .json) in {args.models}")
+    try:
+        kinds = {family: family_kind(zips) for family, zips in found.items()}
+    except (ValueError, json.JSONDecodeError) as err:
+        parser.error(str(err))
     start = time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
     args.figures.mkdir(parents=True, exist_ok=True)
@@ -180,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         for plant in PLANTS.values():
             evaluate(args.out / f"{plant.name}-baselines", plant, args.episodes, plant.controllers, [])
         for family, zips in found.items():  # one folder per seed: a seed added later is evaluated alone
-            plant = PLANTS["dive" if family.startswith("dive") else "bauv"]
+            plant = PLANTS[kinds[family][0]]
             for zip_path in zips:
                 evaluate(args.out / zip_path.stem, plant, args.episodes, None, [zip_path])
     except StageError as err:
@@ -191,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
 
     sections = []
     for goal in GOALS:
-        present = [f for f in goal.families if f in found]
+        present = [f for f, (plant, mode) in kinds.items() if plant == goal.plant and goal.observation in (None, mode)]
         if not present:
             continue
         folders = [args.out / f"{goal.plant}-baselines", *(args.out / z.stem for f in present for z in found[f])]
