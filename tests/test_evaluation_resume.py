@@ -195,3 +195,38 @@ def test_backend_ray_without_ray_exits_2_and_the_rest_works(tmp_path: Path) -> N
     local = run("--jobs", "1", "--out", str(tmp_path / "local"))
     assert local.returncode == 0, local.stderr
     assert (tmp_path / "local" / "results.json").exists()
+
+
+def test_a_pool_found_broken_at_submit_loses_no_episode(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker can die between two submits, before any future reports it: the submit itself
+    raises BrokenProcessPool. That task never ran; it is run in the next pool, and every task is
+    reported once (a pool stand-in runs each task at submit and breaks on the second submit)."""
+    import concurrent.futures
+    from concurrent.futures.process import BrokenProcessPool
+
+    from baselines.evaluation import backends
+
+    class BreaksOnSecondSubmit:
+        submits = 0
+
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            pass
+
+        def submit(self, fn: object, task: str) -> concurrent.futures.Future:
+            BreaksOnSecondSubmit.submits += 1
+            if BreaksOnSecondSubmit.submits == 2:
+                raise BrokenProcessPool("a child process terminated abruptly")
+            future: concurrent.futures.Future = concurrent.futures.Future()
+            future.set_result(fn(task))  # type: ignore[operator]
+            return future
+
+        def shutdown(self, wait: bool, cancel_futures: bool) -> None:
+            pass
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", BreaksOnSecondSubmit)
+    monkeypatch.setattr(backends, "run_task", lambda task: f"record of {task}")
+    reported: list[tuple[int, object, bool]] = []
+    tasks = [f"task {i}" for i in range(5)]
+    backends.LocalBackend(2).run(tasks, [1.0] * 5, lambda i, record, lost, node: reported.append((i, record, lost)))
+    assert sorted(reported) == [(i, f"record of task {i}", False) for i in range(5)]
+    assert BreaksOnSecondSubmit.submits == 6  # the broken submit's task went to the next pool

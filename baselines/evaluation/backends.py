@@ -99,7 +99,7 @@ class LocalBackend:
             for i in self._pass(tasks, queue, self.jobs, report):
                 # The pool broke while these ran: run each alone, so a crash is its own episode's.
                 alone = deque([i])
-                if self._pass(tasks, alone, 1, report):
+                if self._pass(tasks, alone, 1, report) or alone:  # (still in alone: its pool broke first)
                     reason = "worker: the worker process died while running this episode, twice"
                     report(i, lost_record(tasks[i], reason), True, self.node)
 
@@ -113,11 +113,16 @@ class LocalBackend:
         )
         running: dict[concurrent.futures.Future[RunRecord], int] = {}
         suspects: list[int] = []
+        broken = False  # a submit found the pool broken: no more submits, the running futures tell who
         try:
             while queue or running:
-                while queue and len(running) < 2 * jobs and not suspects:
+                while queue and len(running) < 2 * jobs and not suspects and not broken:
                     i = queue.popleft()
-                    running[pool.submit(run_task, tasks[i])] = i
+                    try:
+                        running[pool.submit(run_task, tasks[i])] = i
+                    except BrokenProcessPool:  # a worker died before its future said so; i never ran
+                        queue.appendleft(i)
+                        broken = True
                 if not running:
                     break
                 done, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
@@ -136,5 +141,5 @@ class LocalBackend:
                     suspects += list(running.values())
                     running.clear()
         finally:
-            pool.shutdown(wait=not suspects, cancel_futures=True)
+            pool.shutdown(wait=not (suspects or broken), cancel_futures=True)
         return suspects
