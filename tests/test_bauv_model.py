@@ -363,6 +363,22 @@ def test_batched_node_maps_equal_the_matrix_exponential(cycles: int, wave) -> No
         assert np.abs(got - want).max() <= 1e-12 * max(np.abs(want).max(), 1e-300), where
 
 
+def test_batched_node_maps_are_exact_for_long_intervals_and_stiff_plants() -> None:
+    """The series' other paths: 20 fin cycles per decision (100 nodes: the series covers ~20 of
+    them, then composes) and a plant 3000x as damped (h ||a|| ~ 34: the node step halved 6 times
+    and doubled back), against the matrix exponential. The tolerance is the one the cancellation
+    in du at the last node allows (~1e-12 of the map's largest entry, as for the expm-free
+    harmonic sum before the closed form)."""
+    params, names = BAUVParameters(), list(PLANT_FACTOR_NAMES)
+    factors = np.vstack([perturbed_factors(2, seed=21), np.ones(12)])
+    factors[2, names.index("Y_v")] = factors[2, names.index("N_r")] = 3000.0
+    for cycles in (1, 20):
+        maps = bauv_batched.batched_node_maps(params, factors, cycles)
+        assert maps.fallback_rows == ()
+        for got, want, where in map_pairs(maps, params, factors, cycles, None):
+            assert np.abs(got - want).max() <= 2e-12 * np.abs(want).max(), (cycles, where)
+
+
 @pytest.mark.parametrize(("wave", "rtol"), [(WAVE, 1e-8), (WAVES, 1e-10)])
 def test_batched_node_maps_match_solve_ivp_at_the_nodes(wave, rtol: float) -> None:
     """Independent check: the states at the position nodes of a perturbed plant with a wave (sum)."""

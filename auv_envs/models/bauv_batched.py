@@ -2,15 +2,17 @@
 
 :func:`batched_node_maps` gives, for ``m`` factor rows, the maps of (4.6) at the quadrature
 nodes of one decision interval, the same as :func:`auv_envs.models.bauv.sampled_data_model`
-per plant (to ~1e-14 relative) without a 23x23 matrix exponential per plant: Sylvester solves
-per exosystem rotation block and a batched Taylor ``expm`` of the small plant block, with the
-matrix exponential as the fallback near resonance. Pure numpy/scipy (no gymnasium).
+per plant (to ~1e-14 relative) without a 23x23 matrix exponential per plant: closed formulas
+on arrays of plants (plant last), the functions of the 2x2 plant block as ``alpha I + beta a``
+(Cayley-Hamilton) and one 2x2 complex solve per exosystem rotation block, with the matrix
+exponential as the fallback near resonance. Pure numpy/scipy (no gymnasium).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -38,13 +40,30 @@ class BatchedNodeMaps:
     plant ``i``; node N is the next sample (``Ad[:, -1]`` is ``Ad`` of (4.6)), the others are the
     position nodes of :attr:`SampledDataModel.node_maps`. ``fallback_rows`` lists the plants
     that were computed with :func:`sampled_data_model` instead (see :func:`batched_node_maps`).
+
+    The data is one plant-last array ``columns`` (N, 3, 5 + 2K, m): per node and state row, the
+    columns of ``(Ad, Bd, du, Ew)`` (K wave harmonics; K = 1, zeros, without a wave), the layout
+    the vector env installs without a transpose; ``Ad``, ``Bd``, ``du`` and ``Ew`` are views of it.
     """
 
-    Ad: np.ndarray  # (m, N, 3, 3)
-    Bd: np.ndarray  # (m, N, 3)
-    du: np.ndarray  # (m, N, 3)
-    Ew: np.ndarray  # (m, N, 3, 2K) for K wave harmonics, (m, N, 3, 2) zeros without a wave
+    columns: np.ndarray  # (N, 3, 5 + 2K, m)
     fallback_rows: tuple[int, ...] = ()
+
+    @property
+    def Ad(self) -> np.ndarray:  # (m, N, 3, 3)
+        return self.columns[:, :, :3].transpose(3, 0, 1, 2)
+
+    @property
+    def Bd(self) -> np.ndarray:  # (m, N, 3)
+        return self.columns[:, :, 3].transpose(2, 0, 1)
+
+    @property
+    def du(self) -> np.ndarray:  # (m, N, 3)
+        return self.columns[:, :, 4].transpose(2, 0, 1)
+
+    @property
+    def Ew(self) -> np.ndarray:  # (m, N, 3, 2K)
+        return self.columns[:, :, 5:].transpose(3, 0, 1, 2)
 
 
 #: :func:`batched_node_maps` falls back to the matrix exponential for a plant when an eigenvalue
@@ -52,17 +71,23 @@ class BatchedNodeMaps:
 SYLVESTER_SEPARATION = 1e-6
 
 
-def perturbed_parameter_arrays(params: BAUVParameters, factors: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`perturb_parameters` for ``m`` factor rows at once: ``{name: factor * nominal}`` for
-    every name of :data:`PLANT_FACTOR_NAMES`, shape ``(m,)`` (coefficients) or ``(m, 2N+1)``
-    (fin vectors); the same values bit for bit. ``factors`` has shape ``(m, 12)``, columns in
-    :data:`PLANT_FACTOR_NAMES` order."""
+def _checked_factors(factors: np.ndarray) -> np.ndarray:
+    """``factors`` as a float array of shape (m, 12), or a ValueError naming the expected shape."""
     factors = np.asarray(factors, dtype=float)
     if factors.ndim != 2 or factors.shape[1] != len(PLANT_FACTOR_NAMES) or not np.isfinite(factors).all():
         raise ValueError(
             f"factors must be a finite array of shape (m, {len(PLANT_FACTOR_NAMES)}) "
             f"(columns {list(PLANT_FACTOR_NAMES)}), got shape {factors.shape}"
         )
+    return factors
+
+
+def perturbed_parameter_arrays(params: BAUVParameters, factors: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`perturb_parameters` for ``m`` factor rows at once: ``{name: factor * nominal}`` for
+    every name of :data:`PLANT_FACTOR_NAMES`, shape ``(m,)`` (coefficients) or ``(m, 2N+1)``
+    (fin vectors); the same values bit for bit. ``factors`` has shape ``(m, 12)``, columns in
+    :data:`PLANT_FACTOR_NAMES` order."""
+    factors = _checked_factors(factors)
     out = {}
     for name, column in zip(PLANT_FACTOR_NAMES, factors.T, strict=True):
         nominal = getattr(params, name)
@@ -81,134 +106,215 @@ def batched_node_maps(
     :data:`PLANT_FACTOR_NAMES` order) gives ``perturb_parameters(params, dict(zip(names, row)))``.
 
     The same exact discretization, by the structure of the augmented generator instead of one
-    23x23 ``expm`` per plant: its exosystem is a constant plus rotation blocks ``R_b`` (fin
-    harmonics ``k w``, each wave harmonic's ``w_w``), so the response to block ``b`` is
-    ``Y_b e^{R_b tau} - e^{A tau} Y_b`` with ``A Y_b - Y_b R_b = -F_b`` (a Sylvester equation,
-    which the structure of ``A`` reduces to a 2x2 complex solve, for all plants and blocks at
-    once), and the constant input's is ``int_0^tau e^{A s} ds g_0`` (from a batched 5x5 Taylor
-    ``expm`` over one node step, raised to the node powers). Agrees with :func:`sampled_data_model`
-    to ~1e-14 relative (``tests/test_bauv_model.py``). Where an eigenvalue of ``A`` is within
-    :data:`SYLVESTER_SEPARATION` of ``+-i w_b`` (a resonance the BAUV's slow, real modes never
-    reach) the Sylvester solve would lose accuracy: that plant is computed by
-    :func:`sampled_data_model` and listed in ``fallback_rows``.
+    23x23 ``expm`` per plant, in closed formulas on arrays of plants (every 2x2 operation one
+    NumPy call for all plants). The plant block ``a`` (the (v, r) rows of (2.8)) is 2x2, so every
+    function of it is ``alpha I + beta a`` (Cayley-Hamilton, ``a^2 = tr(a) a - det(a) I``): the
+    constant input's response needs ``F_0 = e^{a tau}``, ``F_1 = int_0^tau e^{a s} ds`` and
+    ``F_2 = int_0^tau F_1`` (psi integrates r), from their Taylor series at the nodes
+    (:func:`_node_functions`, truncated below 2^-56). The exosystem's rotation blocks ``R_b``
+    (fin harmonics ``k w``, each wave harmonic's ``w_w``) give ``Y_b e^{R_b tau} - e^{A tau} Y_b``
+    with ``A Y_b - Y_b R_b = -F_b`` (a Sylvester equation: one 2x2 complex solve). Agrees with
+    :func:`sampled_data_model` to ~1e-14 relative (``tests/test_bauv_model.py``). Where an
+    eigenvalue of ``A`` is within :data:`SYLVESTER_SEPARATION` of ``+-i w_b`` (a resonance the
+    BAUV's slow, real modes never reach) the Sylvester solve would lose accuracy: that plant is
+    computed by :func:`sampled_data_model` and listed in ``fallback_rows``.
     """
-    perturbed = perturbed_parameter_arrays(params, factors)
+    factors = _checked_factors(factors)
     if int(cycles_per_decision) != cycles_per_decision or cycles_per_decision < 1:
         raise ValueError(f"cycles_per_decision must be a positive integer, got {cycles_per_decision!r}")
-    factors = np.asarray(factors, dtype=float)
-    m, p = len(factors), params
-    Y_rdot, Y_vdot, Y_r, Y_v, N_rdot, N_vdot, N_r, N_v = (perturbed[k] for k in HYDRODYNAMIC_COEFFICIENTS)
-    f_a, f_b, m_a, m_b = (perturbed[k] for k in FIN_VECTORS)
-    # continuous_matrices and fin_input_matrices (2.8)-(2.10), per plant.
-    mass = np.empty((m, 2, 2))
-    mass[:, 0, 0], mass[:, 0, 1] = p.m - Y_vdot, p.m * p.X_G - Y_rdot
-    mass[:, 1, 0], mass[:, 1, 1] = p.m * p.X_G - N_vdot, p.Iz - N_rdot
-    damping = np.empty((m, 2, 2))
-    damping[:, 0, 0], damping[:, 0, 1] = Y_v * p.U, Y_r * p.U - p.m * p.U
-    damping[:, 1, 0], damping[:, 1, 1] = N_v * p.U, N_r * p.U - p.m * p.X_G * p.U
-    # The 2x2 inverse by its formula (np.linalg on a stack of 2x2 matrices costs ~2 us each).
-    det = mass[:, 0, 0] * mass[:, 1, 1] - mass[:, 0, 1] * mass[:, 1, 0]
-    mass_inv = np.empty((m, 2, 2))
-    mass_inv[:, 0, 0], mass_inv[:, 0, 1] = mass[:, 1, 1], -mass[:, 0, 1]
-    mass_inv[:, 1, 0], mass_inv[:, 1, 1] = -mass[:, 1, 0], mass[:, 0, 0]
-    mass_inv /= det[:, None, None]
-    A = np.zeros((m, 3, 3))
-    A[:, :2, :2] = mass_inv @ damping
-    A[:, 2, 1] = 1.0
-    B_v = np.zeros((m, 3, 2))
-    B_v[:, :2, :] = mass_inv
-    G_c = B_v @ np.stack(net_fin_load(f_a, m_a, p.fin_offset, p.n_fins), axis=1)  # (m, 3, 2 N_h + 1)
-    G_v = B_v @ np.stack(net_fin_load(f_b, m_b, p.fin_offset, p.n_fins), axis=1)
+    m, p, U = len(factors), params, params.U
+    scaled = dict(zip(PLANT_FACTOR_NAMES, factors.T, strict=True))  # (m,) factor per name
+    Y_rdot, Y_vdot, Y_r, Y_v, N_rdot, N_vdot, N_r, N_v = (scaled[k] * getattr(p, k) for k in HYDRODYNAMIC_COEFFICIENTS)
+    # continuous_matrices (2.8)-(2.9) on (2, 2, m) arrays: the mass matrix's inverse (B_v's rows
+    # v, r) and a = mass^-1 damping, the (v, r) block of A.
+    mass = np.array([[p.m - Y_vdot, p.m * p.X_G - Y_rdot], [p.m * p.X_G - N_vdot, p.Iz - N_rdot]])
+    damping = np.array([[Y_v * U, Y_r * U - p.m * U], [N_v * U, N_r * U - p.m * p.X_G * U]])
+    det = mass[0, 0] * mass[1, 1] - mass[0, 1] * mass[1, 0]
+    inv = np.array([[mass[1, 1], -mass[0, 1]], [-mass[1, 0], mass[0, 0]]]) / det
+    a = inv[:, 0:1] * damping[0] + inv[:, 1:2] * damping[1]
+    a00, a01, a10, a11 = a[0, 0], a[0, 1], a[1, 0], a[1, 1]
+    tr, dt = a00 + a11, a00 * a11 - a01 * a10
+    # The fins' net force and moment (2.5) per input (fin c: phi, fin v: beta phi): the constant
+    # terms (2, m) and the harmonics k = 1..N_h as complex amplitudes sin + i cos, (2, N_h, m).
+    n_h = p.n_harmonics
+    series = {k: np.asarray(getattr(p, k), dtype=float) for k in FIN_VECTORS}
+    constant = {k: v[0] * scaled[k] for k, v in series.items()}
+    harmonic = {k: np.multiply.outer(v[1::2] + 1j * v[2::2], scaled[k]) for k, v in series.items()}
+    load_0 = [
+        net_fin_load(constant[f], constant[mo], p.fin_offset, p.n_fins) for f, mo in (("f_a", "m_a"), ("f_b", "m_b"))
+    ]
+    load_k = [
+        net_fin_load(harmonic[f], harmonic[mo], p.fin_offset, p.n_fins) for f, mo in (("f_a", "m_a"), ("f_b", "m_b"))
+    ]
 
     cycles = int(cycles_per_decision)
     T = cycles / p.fin_frequency
     N = POSITION_NODES_PER_CYCLE * cycles
-    tau = np.arange(1, N + 1) * (T / N)
-    # Constant input: the 5x5 generator [[A, g_c, g_v], [0, 0, 0]] over one node step, then powers.
-    Z5 = np.zeros((m, 5, 5))
-    Z5[:, :3, :3], Z5[:, :3, 3], Z5[:, :3, 4] = A, G_c[:, :, 0], G_v[:, :, 0]
-    E = _batched_expm(Z5 * (T / N))
-    powers = [E]
-    for _ in range(N - 1):
-        powers.append(powers[-1] @ E)
-    P = np.stack(powers, axis=1)  # (m, N, 5, 5)
-    Ad = P[:, :, :3, :3].copy()
-    du, Bd = P[:, :, :3, 3].copy(), P[:, :, :3, 4].copy()
-
-    # Rotation blocks R_b = [[0, w_b], [-w_b, 0]] on (sin, cos): with y = y_sin + i y_cos and
-    # f = f_sin + i f_cos the Sylvester equation A Y - Y R_b = -F_b is (A - i w_b I) y = -f.
-    # A = [[a, 0], [(0, 1), 0]] (psidot = r) makes that a 2x2 complex solve and one division.
-    w = 2.0 * np.pi * p.fin_frequency
-    n_h = p.n_harmonics
+    h = T / N
+    tau = np.arange(1, N + 1) * h
+    alpha, beta = _node_functions(tr, dt, np.abs(a).sum(axis=0).max(axis=0), h, N)  # (N, 3, m) each
     components = wave_harmonics(wave)  # one rotation block each (superposition)
+    columns = np.zeros((N, 3, 5 + 2 * max(1, len(components)), m))
+    # Ad: F_0 = alpha_0 I + beta_0 a on (v, r); psi = psi_0 + int r, the r row of F_1.
+    Ad = columns[:, :, :3]
+    np.multiply(beta[:, 0, None, None], a, out=Ad[:, :2, :2])
+    Ad[:, 0, 0] += alpha[:, 0]
+    Ad[:, 1, 1] += alpha[:, 0]
+    np.multiply(beta[:, 1], a10, out=Ad[:, 2, 0])
+    np.multiply(beta[:, 1], a11, out=Ad[:, 2, 1])
+    Ad[:, 2, 1] += alpha[:, 1]
+    Ad[:, 2, 2] = 1.0
+
+    def propagate(x: np.ndarray) -> np.ndarray:
+        """``e^{A tau_j} x`` for vectors ``x`` (3, k, m): (N, 3, k, m)."""
+        out = Ad[:, :, 0, None] * x[0]
+        out += Ad[:, :, 1, None] * x[1]
+        out[:, 2] += x[2]
+        return out
+
+    # Rotation blocks R_b = [[0, w_b], [-w_b, 0]] on (sin, cos): with y = y_sin + i y_cos and the
+    # load L = L_sin + i L_cos the Sylvester equation A Y - Y R_b = -B_v L_b is (A - i w_b I) y =
+    # -B_v L: on (v, r) (damping - i w_b mass) y = -L, a 2x2 complex solve, and psi = r / (i w_b).
+    w = 2.0 * np.pi * p.fin_frequency
     omegas = np.array([k * w for k in range(1, n_h + 1)] + [2.0 * np.pi * c.frequency for c in components])
-    f = np.zeros((m, len(omegas), 3, 2), dtype=complex)  # per block and input (fin c, fin v; wave)
-    f[:, :n_h, :, 0] = (G_c[:, :, 1::2] + 1j * G_c[:, :, 2::2]).transpose(0, 2, 1)
-    f[:, :n_h, :, 1] = (G_v[:, :, 1::2] + 1j * G_v[:, :, 2::2]).transpose(0, 2, 1)
-    for j, component in enumerate(components):
-        F_w = B_v @ component.input_matrix()  # (m, 3, 2): the harmonic's (sin, cos) columns
-        f[:, n_h + j, :, 0] = F_w[:, :, 0] + 1j * F_w[:, :, 1]
-    iw = (1j * omegas)[None, :, None]  # (1, blocks, 1)
-    a00, a01, a10, a11 = (A[:, i, j][:, None, None] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
-    r0, r1, r2 = -f[:, :, 0], -f[:, :, 1], -f[:, :, 2]
-    det_w = (a00 - iw) * (a11 - iw) - a01 * a10
-    y = np.empty_like(f)
-    y[:, :, 0] = ((a11 - iw) * r0 - a01 * r1) / det_w
-    y[:, :, 1] = ((a00 - iw) * r1 - a10 * r0) / det_w
-    y[:, :, 2] = (y[:, :, 1] - r2) / iw
-    Y = np.concatenate((y.real, y.imag), axis=2)  # (m, blocks, 6, 2): (y_sin; y_cos) per block and input
-    # Harmonic k at phi(0) = (sin 0, cos 0) = (0, 1): Y (sin k w tau, cos k w tau) - e^{A tau} y_cos.
-    wt = np.multiply.outer(tau, omegas[:n_h])  # (N, N_h)
-    sin_wt, cos_wt = np.sin(wt), np.cos(wt)
-    y_sin, y_cos = Y[:, :n_h, :3], Y[:, :n_h, 3:]  # (m, N_h, 3, 2)
-    periodic = (sin_wt @ y_sin.reshape(m, n_h, 6) + cos_wt @ y_cos.reshape(m, n_h, 6)).reshape(m, N, 3, 2)
-    start = y_cos.sum(axis=1)  # (m, 3, 2): the particular solution at tau = 0
-    forced = periodic - Ad @ start[:, None]  # (m, N, 3, 2)
-    du += forced[..., 0]
-    Bd += forced[..., 1]
-    Ew = np.zeros((m, N, 3, 2))
-    columns = []
-    for b in range(n_h, len(omegas)):  # X_w(tau) = Y_w e^{R tau} - e^{A tau} Y_w, e^{R tau} = [[c, s], [-s, c]]
-        Y_w = np.stack((Y[:, b, :3, 0], Y[:, b, 3:, 0]), axis=-1)  # (m, 3, 2)
-        ct, st = np.cos(omegas[b] * tau), np.sin(omegas[b] * tau)
-        rotation = np.stack((np.stack((ct, st), -1), np.stack((-st, ct), -1)), -2)  # (N, 2, 2)
-        columns.append(Y_w[:, None] @ rotation - Ad @ Y_w[:, None])
-    if columns:
-        Ew = columns[0] if len(columns) == 1 else np.concatenate(columns, axis=-1)
+    iw = (1j * omegas)[:, None]
+    K = damping[:, :, None] - iw * mass[:, :, None]  # (2, 2, blocks, m)
+    det_K = K[0, 0] * K[1, 1] - K[0, 1] * K[1, 0]
+
+    def solve(force: np.ndarray, moment: np.ndarray, b: slice) -> np.ndarray:
+        """``y`` (blocks, 3, ..., m) for complex loads ``force``, ``moment`` (blocks, ..., m) of blocks ``b``."""
+        shape = (-1,) + (1,) * (force.ndim - 2) + (m,)
+        k00, k01, k10, k11 = (x[b].reshape(shape) for x in (K[0, 0], K[0, 1], K[1, 0], K[1, 1]))
+        inverse = (1.0 / det_K[b]).reshape(shape)
+        y = np.empty((force.shape[0], 3) + force.shape[1:], dtype=complex)
+        v = k01 * moment
+        v -= k11 * force
+        np.multiply(v, inverse, out=y[:, 0])
+        r = k10 * force
+        r -= k00 * moment
+        np.multiply(r, inverse, out=y[:, 1])
+        np.multiply(r, (1.0 / iw[b]).reshape(shape[:-1] + (1,)) * inverse, out=y[:, 2])
+        return y
+
+    # The fin terms: the constant input's response F_1 B_v L_0 (psi: the r row of F_2) plus each
+    # harmonic's Y (sin k w tau, cos k w tau) - e^{A tau} y_cos (phi(0) = (sin 0, cos 0) = (0, 1));
+    # inputs on the axis before the plants (fin c, fin v).
+    g = np.array([[inv[x, 0] * F + inv[x, 1] * M for F, M in load_0] for x in range(2)])  # (2, 2, m)
+    ag = a[:, 0, None] * g[0] + a[:, 1, None] * g[1]  # a g, (2, 2, m)
+    forced = np.empty((N, 3, 2, m))
+    forced[:, :2] = alpha[:, 1, None, None] * g + beta[:, 1, None, None] * ag
+    forced[:, 2] = alpha[:, 2, None] * g[1] + beta[:, 2, None] * ag[1]
+    y_fin = solve(*(np.stack([load[i] for load in load_k], axis=1) for i in range(2)), slice(0, n_h))  # (N_h, 3, 2, m)
+    # sum_k y_sin sin + y_cos cos = Im(sum_k y_k e^{i k w tau}): one complex product.
+    rotation = np.exp(1j * np.multiply.outer(tau, omegas[:n_h]))  # (N, N_h)
+    forced += (rotation @ y_fin.reshape(n_h, -1)).imag.reshape(N, 3, 2, m)
+    forced -= propagate(y_fin.imag.sum(axis=0))
+    columns[:, :, 3] = forced[:, :, 1]  # Bd (input beta phi), du (input phi)
+    columns[:, :, 4] = forced[:, :, 0]
+    for j, component in enumerate(
+        components
+    ):  # X_w(tau) = Y_w e^{R tau} - e^{A tau} Y_w, e^{R tau} = [[c, s], [-s, c]]
+        W = component.input_matrix()  # (F_w, M_w) from the harmonic's (sin, cos): the same for every plant
+        b = slice(n_h + j, n_h + j + 1)
+        y_w = solve(np.full((1, m), W[0, 0] + 1j * W[0, 1]), np.full((1, m), W[1, 0] + 1j * W[1, 1]), b)[0]
+        ys, yc = y_w.real, y_w.imag  # (3, m)
+        ct, st = (fn(omegas[n_h + j] * tau)[:, None, None] for fn in (np.cos, np.sin))
+        rotated = np.stack((ys * ct - yc * st, ys * st + yc * ct), axis=2)  # (N, 3, 2, m)
+        columns[:, :, 5 + 2 * j : 7 + 2 * j] = rotated - propagate(np.stack((ys, yc), axis=1))
 
     # Plants too close to a resonance: the matrix exponential instead (see the docstring). The
     # eigenvalues of A are 0 (psi) and those of its (v, r) block, from the 2x2 formula.
-    half_trace = 0.5 * (A[:, 0, 0] + A[:, 1, 1])
-    root = np.sqrt((half_trace**2 - (A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0])).astype(complex))
-    eig = np.stack((half_trace + root, half_trace - root, np.zeros(m)), axis=1)  # (m, 3)
-    scale = np.abs(eig).max(axis=1)[:, None] + omegas[None]
-    gap = np.min(np.abs(np.abs(eig.imag)[:, :, None] - omegas) + np.abs(eig.real)[:, :, None], axis=1)
-    fallback = np.flatnonzero((gap < SYLVESTER_SEPARATION * scale).any(axis=1) | ~np.isfinite(Y).all(axis=(1, 2, 3)))
+    # Real eigenvalues (the BAUV's) are within the separation only if larger than ~1e6 w_1: the
+    # full test is for plants with complex ones (and non-finite maps, e.g. a singular mass matrix).
+    half_trace = 0.5 * tr
+    discriminant = half_trace**2 - dt
+    largest = np.abs(half_trace) + np.sqrt(np.abs(discriminant))  # |eigenvalue| bound, exact if real
+    bad = ~np.isfinite(columns.sum(axis=(0, 1, 2))) | (
+        largest * SYLVESTER_SEPARATION > omegas.min() * (1.0 - SYLVESTER_SEPARATION)
+    )
+    complex_rows = np.flatnonzero(discriminant < 0.0)
+    if complex_rows.size:
+        root = np.sqrt(discriminant[complex_rows].astype(complex))
+        ht = half_trace[complex_rows]
+        eig = np.stack((ht + root, ht - root, np.zeros(len(complex_rows))))  # (3, rows)
+        scale = np.abs(eig).max(axis=0)[:, None] + omegas  # (rows, blocks)
+        gap = np.min(np.abs(np.abs(eig.imag)[:, :, None] - omegas) + np.abs(eig.real)[:, :, None], axis=0)
+        bad[complex_rows] |= (gap < SYLVESTER_SEPARATION * scale).any(axis=1)
+    fallback = np.flatnonzero(bad)
     for i in fallback.tolist():
         sd = sampled_data_model(
             perturb_parameters(p, dict(zip(PLANT_FACTOR_NAMES, factors[i], strict=True))), cycles, wave
         )
         for j, (Aj, Bj, dj, Ej) in enumerate([*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)]):
-            Ad[i, j], Bd[i, j], du[i, j], Ew[i, j] = Aj, Bj, dj, Ej
-    return BatchedNodeMaps(Ad, Bd, du, Ew, tuple(fallback.tolist()))
+            columns[j, :, :3, i], columns[j, :, 3, i], columns[j, :, 4, i], columns[j, :, 5:, i] = Aj, Bj, dj, Ej
+    return BatchedNodeMaps(columns, tuple(fallback.tolist()))
 
 
-def _batched_expm(X: np.ndarray) -> np.ndarray:
-    """``expm`` of a stack of small matrices ``(m, n, n)``: scaling and squaring of a Taylor
-    polynomial whose degree keeps the truncation below 2^-56 relative (1-norm scaled to <= 1/4:
-    at most degree 12; the BAUV's node step has norm ~0.1: degree 10, no squaring).
-    ``scipy.linalg.expm`` loops over a stack in Python (~23 us per 5x5 matrix); this is a few
-    batched products for all of them."""
-    norm = float(np.abs(X).sum(axis=-2).max()) if X.size else 0.0
-    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
-    Xs = X / 2.0**squarings
-    theta, degree = norm / 2.0**squarings, 1
-    while theta ** (degree + 1) / math.factorial(degree + 1) > 2.0**-56:
+def _node_functions(tr: np.ndarray, det: np.ndarray, norm: np.ndarray, h: float, n_nodes: int) -> np.ndarray:
+    """``F_k(j h) = alpha I + beta a``, k = 0, 1, 2, at the nodes j = 1..n_nodes: (2, n_nodes, 3, m),
+    alpha then beta, for 2x2 blocks ``a`` of trace ``tr``, determinant ``det`` and 1-norm ``norm``
+    (arrays of plants).
+
+    ``F_0(s) = e^{a s}``, ``F_1(s) = int_0^s F_0``, ``F_2(s) = int_0^s F_1`` are the Taylor series
+    ``sum_j a^j s^{j+k} / (j+k)!`` with ``a^j = p_j I + q_j a`` (``p_{j+1} = -det q_j``,
+    ``q_{j+1} = p_j + tr q_j``): one product of the coefficients ``s^n / n!`` of the first L nodes
+    (``L h ||a|| <= 1``) with the ``(p_j, q_j)`` of all plants, truncated where
+    ``theta^{D+1} / (D+1)!`` is below 2^-56. Later nodes compose: ``e^{Z (s+u)} = e^{Z s} e^{Z u}``
+    for the generator ``Z = [[a, I, 0], [0, 0, I], [0, 0, 0]]`` gives ``F_0(s+u) = F_0(s) F_0(u)``,
+    ``F_1(s+u) = F_0(s) F_1(u) + F_1(s)`` and ``F_2(s+u) = F_0(s) F_2(u) + u F_1(s) + F_2(s)``;
+    a node step with ``h ||a|| > 1`` (not a BAUV plant: ~0.05) is halved and doubled back.
+    """
+    finite = norm[np.isfinite(norm)]
+    theta = h * float(finite.max()) if finite.size else 0.0
+    halvings = max(0, math.ceil(math.log2(theta))) if theta > 1.0 else 0
+    step = h / 2.0**halvings
+    span = 1 if halvings else max(1, min(n_nodes, int(1.0 / theta) if theta > 0.0 else n_nodes))
+    theta_span = span * theta / 2.0**halvings
+    degree = 1
+    while theta_span ** (degree + 1) / math.factorial(degree + 1) > 2.0**-56:
         degree += 1
-    eye = np.eye(X.shape[-1])
-    E = eye + Xs / degree
-    for k in range(degree - 1, 0, -1):  # Horner: I + X/k (I + X/(k+1) (...))
-        E = eye + (Xs @ E) / k
-    for _ in range(squarings):
-        E = E @ E
-    return E
+    m = len(tr)
+    powers = np.empty((degree + 1, 2, m))  # (p_j, q_j)
+    powers[0, 0], powers[0, 1] = 1.0, 0.0
+    if degree >= 1:
+        powers[1, 0], powers[1, 1] = 0.0, 1.0
+    for j in range(1, degree):
+        np.multiply(powers[j, 1], -det, out=powers[j + 1, 0])
+        np.multiply(powers[j, 1], tr, out=powers[j + 1, 1])
+        powers[j + 1, 1] += powers[j, 0]
+    taylor = _taylor_coefficients(step, span, degree)
+    F = (taylor @ powers.reshape(degree + 1, 2 * m)).reshape(span, 3, 2, m)
+    F = np.ascontiguousarray(F.transpose(2, 0, 1, 3))  # (2, span, 3, m)
+
+    def compose(x: np.ndarray, y: np.ndarray, u: np.ndarray | float) -> np.ndarray:
+        """``F(s + u)`` from ``x = F(s)`` (2, 3, m) and ``y = F(u)`` (2, L, 3, m), ``u`` (L, 1) or a float."""
+        (a0, b0), (c, d) = x[:, 0], y  # F_0(s) times each F_k(u): (alpha I + beta a)(gamma I + delta a)
+        bd = b0 * d
+        out = np.empty_like(y)
+        out[0] = a0 * c - det * bd
+        out[1] = a0 * d + b0 * c + tr * bd
+        out[:, :, 1] += x[:, 1, None]
+        out[:, :, 2] += u * x[:, 1, None] + x[:, 2, None]
+        return out
+
+    for _ in range(halvings):
+        F = compose(F[:, 0], F, step)
+        step *= 2.0
+    blocks, done = [F], span
+    u = (h * np.arange(1, span + 1))[:, None]
+    while done < n_nodes:
+        blocks.append(compose(blocks[-1][:, -1], F, u))
+        done += span
+    return np.concatenate(blocks, axis=1)[:, :n_nodes] if len(blocks) > 1 else F
+
+
+@lru_cache(maxsize=16)
+def _taylor_coefficients(step: float, span: int, degree: int) -> np.ndarray:
+    """``(j s)^(n+k) / (n+k)!`` for the nodes j = 1..span, k = 0, 1, 2 (rows j, k) and n = 0..degree (columns)."""
+    n = np.arange(degree + 3)
+    factorials = np.array([float(math.factorial(i)) for i in n])
+    s = step * np.arange(1, span + 1)
+    out = np.array([[t ** n[k : k + degree + 1] / factorials[k : k + degree + 1] for k in range(3)] for t in s])
+    out = out.reshape(3 * span, degree + 1)
+    out.flags.writeable = False
+    return out

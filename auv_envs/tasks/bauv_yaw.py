@@ -45,7 +45,7 @@ from auv_envs.models.bauv import (
     net_fin_load,
     perturb_parameters,
 )
-from auv_envs.models.bauv_batched import BatchedNodeMaps, batched_node_maps, perturbed_parameter_arrays
+from auv_envs.models.bauv_batched import batched_node_maps
 from auv_envs.models.uncertainty import factor_array_from_uniforms
 from auv_envs.references import Command, RandomCommand
 from auv_envs.tasks.bauv_yaw_settings import (
@@ -269,44 +269,32 @@ OBSERVATION_ROWS = {"state": slice(V, REF + 1), "output": slice(PSI, REF + 1)}
 
 @dataclass(frozen=True)
 class PlantMaps:
-    """The exact sampled-data maps of ``m`` true plants in the layout of the fused step product.
+    """The exact sampled-data maps of ``m`` true plants, plant-last (the layout the rows install).
 
-    ``P`` (m, 2N+1, 8) and ``W`` (m, 2N+1, 2K): rows are the heading at the N position nodes
-    ``kT + jT/N`` (j = 1..N, the last is the next sample), the sway speed at the same nodes and
-    the next yaw rate; ``P`` acts on the rows of the state matrix z (the maps (4.6) on
-    ``(v, r, psi, beta, 1)``), ``W`` on the wave oscillators ``(sin, cos)`` of the K wave
-    harmonics (K = 1, zeros, without a wave). ``load_slope`` and
-    ``load_offset`` (m, 3): ``info``'s ``(bias_deg, force, moment) = slope * beta + offset`` (the
+    ``columns`` (N, 3, 5 + 2K, m): at the N position nodes ``kT + jT/N`` (j = 1..N, the last is
+    the next sample), per state row (v, r, psi), the maps (4.6) on ``(v, r, psi, beta, 1)`` and on
+    the wave oscillators ``(sin, cos)`` of the K wave harmonics (K = 1, zeros, without a wave):
+    :attr:`~auv_envs.models.bauv_batched.BatchedNodeMaps.columns`. ``load_slope`` and
+    ``load_offset`` (3, m): ``info``'s ``(bias_deg, force, moment) = slope * beta + offset`` (the
     cycle means of the net fin force and moment (2.5)). ``factors`` (m, 12) or None (fixed plant).
     """
 
-    P: np.ndarray
-    W: np.ndarray
+    columns: np.ndarray
     load_slope: np.ndarray
     load_offset: np.ndarray
     factors: np.ndarray | None = None
     fallbacks: int = 0
 
 
-def _fused_maps(maps: BatchedNodeMaps) -> tuple[np.ndarray, np.ndarray]:
-    AB = np.concatenate((maps.Ad, maps.Bd[..., None], maps.du[..., None]), axis=3)  # (m, N, 3, 5)
-    m, N = AB.shape[:2]
-    P = np.zeros((m, 2 * N + 1, REF + 1))
-    P[:, :, MAP_INPUTS] = np.concatenate((AB[:, :, 2], AB[:, :, 0], AB[:, -1:, 1]), axis=1)  # psi, v nodes; r
-    W = np.concatenate((maps.Ew[:, :, 2], maps.Ew[:, :, 0], maps.Ew[:, -1:, 1]), axis=1)
-    return P, W
-
-
 def _load_coefficients(params: BAUVParameters, factors: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """(slope, offset) (m, 3): bias in degrees, cycle-mean net fin force and moment (phi_0 = 1 terms of (2.5))."""
+    """(slope, offset) (3, m): bias in degrees, cycle-mean net fin force and moment (phi_0 = 1 terms of (2.5))."""
     f_a, f_b, m_a, m_b = (np.array([getattr(params, k)[0]]) for k in FIN_VECTORS)
-    if factors is not None:
-        perturbed = perturbed_parameter_arrays(params, factors)
-        f_a, f_b, m_a, m_b = (perturbed[k][:, 0] for k in FIN_VECTORS)
+    if factors is not None:  # perturb_parameters' factor * nominal, on the phi_0 terms only
+        f_a, f_b, m_a, m_b = (factors[:, PLANT_FACTOR_NAMES.index(k)] * getattr(params, k)[0] for k in FIN_VECTORS)
     F0, M0 = net_fin_load(f_a, m_a, params.fin_offset, params.n_fins)
     F1, M1 = net_fin_load(f_b, m_b, params.fin_offset, params.n_fins)
-    slope = np.stack(np.broadcast_arrays(1.0 / DEG, F1, M1), axis=1)
-    offset = np.stack(np.broadcast_arrays(0.0, F0, M0), axis=1)
+    slope = np.array(np.broadcast_arrays(1.0 / DEG, F1, M1))
+    offset = np.array(np.broadcast_arrays(0.0, F0, M0))
     return slope, offset
 
 
@@ -314,8 +302,8 @@ def model_plant_maps(model: BAUVYawModel) -> PlantMaps:
     """One plant's maps (its own matrix exponential, :meth:`BAUVYawModel.sampled_data`), m = 1."""
     sd = model.sampled_data()
     nodes = [*sd.node_maps, (sd.Ad, sd.Bd, sd.du, sd.Ew)]
-    P, W = _fused_maps(BatchedNodeMaps(*(np.array([m[j] for m in nodes])[None] for j in range(4))))
-    return PlantMaps(P, W, *_load_coefficients(model.params, None))
+    columns = np.array([np.concatenate((Ad, Bd[:, None], du[:, None], Ew), axis=1) for Ad, Bd, du, Ew in nodes])
+    return PlantMaps(columns[..., None], *_load_coefficients(model.params, None))
 
 
 def drawn_plant_maps(task: BAUVYawTask, factors: np.ndarray) -> PlantMaps:
@@ -323,8 +311,7 @@ def drawn_plant_maps(task: BAUVYawTask, factors: np.ndarray) -> PlantMaps:
     (:func:`~auv_envs.models.bauv_batched.batched_node_maps`: exact, without a 23x23 ``expm`` per plant)."""
     nominal = task.nominal_model
     maps = batched_node_maps(nominal.params, factors, nominal.cycles_per_decision, task.wave)
-    P, W = _fused_maps(maps)
-    return PlantMaps(P, W, *_load_coefficients(nominal.params, factors), factors, len(maps.fallback_rows))
+    return PlantMaps(maps.columns, *_load_coefficients(nominal.params, factors), factors, len(maps.fallback_rows))
 
 
 def clip_observation(obs: np.ndarray, high: np.ndarray) -> np.ndarray:

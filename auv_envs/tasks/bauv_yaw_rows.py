@@ -66,15 +66,17 @@ class _Stepper:
         self.task = task
         self.track_position = track_position
         fixed = model_plant_maps(task.fixed_true_model)
-        N = (fixed.P.shape[1] - 1) // 2
-        # Rows of Y = P z: the sway speeds at the N nodes, the next yaw rate and heading (so
-        # Y[N-1:N+2] is the next (v, r, psi)), then the node headings (halved for tan(psi/2) in
-        # the batched evaluation); without the position only the next (v, r, psi): the N = 1 layout.
+        N = fixed.columns.shape[0]
+        # Rows of Y = P z, as (node, state) of the maps' columns: the sway speeds at the N nodes, the
+        # next yaw rate and heading (so Y[N-1:N+2] is the next (v, r, psi)), then the node headings
+        # (halved for tan(psi/2) in the batched evaluation); without the position only the next
+        # (v, r, psi): the N = 1 layout.
         if track_position:
-            self._rows = np.r_[N : 2 * N + 1, N - 1, 0:N]
-            self._scale = np.r_[np.ones(N + 2), np.full(N, 0.5 if half_headings else 1.0)][:, None]
+            self._nodes = np.r_[0:N, N - 1, N - 1, 0:N]
+            self._states = np.r_[np.zeros(N, dtype=int), 1, 2, np.full(N, 2)]
+            self._scale = np.r_[np.ones(N + 2), np.full(N, 0.5 if half_headings else 1.0)][:, None, None]
         else:
-            self._rows, self._scale = np.array([2 * N - 1, 2 * N, N - 1]), np.ones((3, 1))
+            self._nodes, self._states, self._scale = np.full(3, N - 1), np.arange(3), np.ones((3, 1, 1))
             N = 1
         self.n_nodes = N
         self.U = task.nominal_model.params.U
@@ -108,10 +110,24 @@ class _Stepper:
         np.cos(wt, out=out[1::2])
         return out
 
-    def layout(self, maps: PlantMaps) -> tuple[np.ndarray, np.ndarray]:
-        """``(P, W)`` of ``maps`` in the row order of the step: (m, rows, 8) on the rows of z and
-        (m, rows, 2K) on the wave harmonics' (sin, cos)."""
-        return maps.P[:, self._rows] * self._scale, maps.W[:, self._rows] * self._scale
+    def layout(self, maps: PlantMaps, inputs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """``(P, W)`` of ``maps`` in the row order of the step, plant-last: (rows, len(inputs), m) on
+        the map columns ``inputs`` (positions in :data:`MAP_INPUTS`) and (rows, 2K, m) on the wave
+        harmonics' (sin, cos)."""
+        n_rows, (_, _, n_columns, m) = len(self._nodes), maps.columns.shape
+        flat = maps.columns.reshape(-1, m)  # rows (node, state, column)
+        start = ((self._nodes * 3 + self._states) * n_columns)[:, None]
+        P = flat.take((start + inputs).ravel(), axis=0).reshape(n_rows, len(inputs), m)
+        W = flat.take((start + np.arange(len(MAP_INPUTS), n_columns)).ravel(), axis=0).reshape(n_rows, -1, m)
+        P *= self._scale
+        W *= self._scale
+        return P, W
+
+
+#: Positions in MAP_INPUTS (the maps' columns) of the state-matrix rows the batched product reads.
+BATCH_INPUTS = [MAP_INPUTS.index(k) for k in range(INPUT_ROWS.start, INPUT_ROWS.stop)]
+#: The one-row step reads the maps in their own order (the written-out map Ad x + Bd beta + du).
+ROW_INPUTS = list(range(len(MAP_INPUTS)))
 
 
 class BAUVYawRows(_Stepper):
@@ -125,16 +141,23 @@ class BAUVYawRows(_Stepper):
     def __init__(self, task: BAUVYawTask, n: int, *, track_position: bool = True, per_row_plants: bool = False):
         super().__init__(task, track_position, half_headings=True)
         self.n, self.per_row_plants = n, per_row_plants
-        P, W = self.layout(self.fixed)
-        P = P[:, :, INPUT_ROWS]  # the product reads only the rows z[INPUT_ROWS]
-        self.P = np.repeat(P[0][:, :, None], n, axis=2) if per_row_plants else P[0]
-        self.W = np.repeat(W[0][:, :, None], n, axis=2) if per_row_plants else W[0]
+        P, W = self.layout(self.fixed, BATCH_INPUTS)  # the product reads only the rows z[INPUT_ROWS]
         # info's (bias_deg, force, moment) = slope * beta + offset, (3, n) (a broadcast (3, 1) costs more).
-        self.load_slope = np.repeat(self.fixed.load_slope.T, n, axis=1)
-        self.load_offset = np.repeat(self.fixed.load_offset.T, n, axis=1)
+        if per_row_plants:  # P and the loads of each row in one column of one store: one copy per reset
+            size = P.shape[0] * P.shape[1]
+            self._store = np.repeat(
+                np.concatenate((P.reshape(size, 1), self.fixed.load_slope, self.fixed.load_offset)), n, axis=1
+            )
+            self.P = self._store[:size].reshape(P.shape[:2] + (n,))
+            self.load_slope, self.load_offset = self._store[size : size + 3], self._store[size + 3 :]
+            self.W = np.repeat(W, n, axis=2)
+        else:
+            self.P, self.W = P[:, :, 0], W[:, :, 0]
+            self.load_slope = np.repeat(self.fixed.load_slope, n, axis=1)
+            self.load_offset = np.repeat(self.fixed.load_offset, n, axis=1)
         self.factors: np.ndarray | None = None  # (n, 12) once plants are drawn
         N = self.n_nodes
-        self._Y = np.empty((P.shape[1], n))  # the step's product (reused: it stays in cache)
+        self._Y = np.empty((P.shape[0], n))  # the step's product (reused: it stays in cache)
         self._G = np.zeros((4 * N, n))
         self._A0 = np.array(self.half_step_start)[:, None]
         self.A = np.repeat(self._A0, n, axis=1)
@@ -146,12 +169,10 @@ class BAUVYawRows(_Stepper):
 
     def set_plants(self, rows: np.ndarray, maps: PlantMaps) -> None:
         """Rows ``rows`` step the plants ``maps`` (m = len(rows)) from now on (needs ``per_row_plants``)."""
-        P, W = self.layout(maps)
-        self.P[:, :, rows] = P[:, :, INPUT_ROWS].transpose(1, 2, 0)
+        P, W = self.layout(maps, BATCH_INPUTS)
+        self._store[:, rows] = np.concatenate((P.reshape(-1, len(rows)), maps.load_slope, maps.load_offset))
         if self.wave_omegas:  # without a wave W is zeros and never read
-            self.W[:, :, rows] = W.transpose(1, 2, 0)
-        self.load_slope[:, rows] = maps.load_slope.T
-        self.load_offset[:, rows] = maps.load_offset.T
+            self.W[:, :, rows] = W
         if maps.factors is not None:
             if self.factors is None:
                 self.factors = np.ones((self.n, maps.factors.shape[1]))
@@ -159,11 +180,9 @@ class BAUVYawRows(_Stepper):
 
     def copy_plants(self, rows: np.ndarray, source: BAUVYawRows, source_rows: np.ndarray) -> None:
         """Rows ``rows`` take over the plants of ``source_rows`` of ``source`` (same layout, per-row plants)."""
-        self.P[:, :, rows] = source.P[:, :, source_rows]
+        self._store[:, rows] = source._store[:, source_rows]
         if self.wave_omegas:
             self.W[:, :, rows] = source.W[:, :, source_rows]
-        self.load_slope[:, rows] = source.load_slope[:, source_rows]
-        self.load_offset[:, rows] = source.load_offset[:, source_rows]
         if source.factors is not None:
             if self.factors is None:
                 self.factors = np.ones_like(source.factors)
@@ -241,11 +260,11 @@ class BAUVYawRow(_Stepper):
 
     def set_plant(self, maps: PlantMaps) -> None:
         """Step the plant ``maps`` (m = 1) from now on."""
-        P, W = self.layout(maps)
-        self._maps = [tuple(row) for row in P[0][:, MAP_INPUTS].tolist()]  # (v, r, psi, beta, 1) coefficients
-        self._wave = [tuple(row) for row in W[0].tolist()]
-        self._wave_W, self._wave_chunk = W[0], []
-        self._loads = list(zip(maps.load_slope[0].tolist(), maps.load_offset[0].tolist(), strict=True))
+        P, W = self.layout(maps, ROW_INPUTS)
+        self._maps = [tuple(row) for row in P[:, :, 0].tolist()]  # (v, r, psi, beta, 1) coefficients
+        self._wave = [tuple(row) for row in W[:, :, 0].tolist()]
+        self._wave_W, self._wave_chunk = W[:, :, 0], []
+        self._loads = list(zip(maps.load_slope[:, 0].tolist(), maps.load_offset[:, 0].tolist(), strict=True))
 
     def start(self, r0: float) -> None:
         """A new episode: x(0) = 0, position 0, y_m(0) = 0, command sample ``r0`` = r(0)."""

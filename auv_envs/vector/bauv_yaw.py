@@ -194,7 +194,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         drawn = self.plant_uncertainty > 0.0
         per_row = per_row_plants or drawn
         self._rows = BAUVYawRows(task, n, track_position=self.track_position, per_row_plants=per_row)
-        self._true_models: list[BAUVYawModel | None] = [task.fixed_true_model] * n
+        self._true_models: list[BAUVYawModel] = [task.fixed_true_model] * n
+        self._models_stale = np.zeros(n, dtype=bool)  # rows whose drawn plant has no model built yet
         if per_row_plants:
             for i, factors in enumerate(plant_factors):
                 row_config = config.replace(plant_factors=factors or None)  # validates the row's factors
@@ -235,9 +236,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     def true_models(self) -> list[BAUVYawModel]:
         """The current episode's true plant of every row (built on first access after a reset)."""
         models = self._true_models
-        for i in [i for i, model in enumerate(models) if model is None]:
+        for i in np.flatnonzero(self._models_stale).tolist():
             models[i] = self.task.true_model_from_factors(self._rows.factors[i])
-        return models  # type: ignore[return-value]
+        self._models_stale[:] = False
+        return models
 
     def _groups(self, rows: np.ndarray) -> list[tuple[int, np.ndarray]]:
         """``rows`` split by their command setting: ``(setting index, rows)``."""
@@ -287,8 +289,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             drawing = rows[draws]
             if self._next_plants is not None:
                 self._rows.copy_plants(drawing, self._next_plants, drawing)
-                for i in drawing.tolist():
-                    self._true_models[i] = None
+                self._models_stale[drawing] = True
             self._table.copy_rows(drawing + self.num_envs, drawing)
             self._ahead.used(drawing)
         self._load_chunks(rows, self._prefetch)
