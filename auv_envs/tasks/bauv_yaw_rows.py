@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from auv_envs.models.bauv import PLANT_FACTOR_NAMES
 from auv_envs.models.waves import wave_harmonics
 from auv_envs.tasks.bauv_yaw import (
     BETA,
@@ -124,6 +125,8 @@ class _Stepper:
         return P, W
 
 
+_ONES = np.ones((len(PLANT_FACTOR_NAMES), 1))  # the factors of a plant not drawn from factors
+
 #: Positions in MAP_INPUTS (the maps' columns) of the state-matrix rows the batched product reads.
 BATCH_INPUTS = [MAP_INPUTS.index(k) for k in range(INPUT_ROWS.start, INPUT_ROWS.stop)]
 #: The one-row step reads the maps in their own order (the written-out map Ad x + Bd beta + du).
@@ -143,19 +146,20 @@ class BAUVYawRows(_Stepper):
         self.n, self.per_row_plants = n, per_row_plants
         P, W = self.layout(self.fixed, BATCH_INPUTS)  # the product reads only the rows z[INPUT_ROWS]
         # info's (bias_deg, force, moment) = slope * beta + offset, (3, n) (a broadcast (3, 1) costs more).
-        if per_row_plants:  # P and the loads of each row in one column of one store: one copy per reset
+        #: (n, 12): the rows' plant factors (ones for a plant not drawn from factors); None without per-row plants.
+        self.factors: np.ndarray | None = None
+        if per_row_plants:  # P, the loads and the factors of a row in one column of one store: one copy per reset
             size = P.shape[0] * P.shape[1]
-            self._store = np.repeat(
-                np.concatenate((P.reshape(size, 1), self.fixed.load_slope, self.fixed.load_offset)), n, axis=1
-            )
+            column = np.concatenate((P.reshape(size, 1), self.fixed.load_slope, self.fixed.load_offset, _ONES))
+            self._store = np.repeat(column, n, axis=1)
             self.P = self._store[:size].reshape(P.shape[:2] + (n,))
-            self.load_slope, self.load_offset = self._store[size : size + 3], self._store[size + 3 :]
+            self.load_slope, self.load_offset = self._store[size : size + 3], self._store[size + 3 : size + 6]
+            self.factors = self._store[size + 6 :].T
             self.W = np.repeat(W, n, axis=2)
         else:
             self.P, self.W = P[:, :, 0], W[:, :, 0]
             self.load_slope = np.repeat(self.fixed.load_slope, n, axis=1)
             self.load_offset = np.repeat(self.fixed.load_offset, n, axis=1)
-        self.factors: np.ndarray | None = None  # (n, 12) once plants are drawn
         N = self.n_nodes
         self._Y = np.empty((P.shape[0], n))  # the step's product (reused: it stays in cache)
         self._G = np.zeros((4 * N, n))
@@ -170,23 +174,16 @@ class BAUVYawRows(_Stepper):
     def set_plants(self, rows: np.ndarray, maps: PlantMaps) -> None:
         """Rows ``rows`` step the plants ``maps`` (m = len(rows)) from now on (needs ``per_row_plants``)."""
         P, W = self.layout(maps, BATCH_INPUTS)
-        self._store[:, rows] = np.concatenate((P.reshape(-1, len(rows)), maps.load_slope, maps.load_offset))
+        factors = np.broadcast_to(_ONES, (len(_ONES), len(rows))) if maps.factors is None else maps.factors.T
+        self._store[:, rows] = np.concatenate((P.reshape(-1, len(rows)), maps.load_slope, maps.load_offset, factors))
         if self.wave_omegas:  # without a wave W is zeros and never read
             self.W[:, :, rows] = W
-        if maps.factors is not None:
-            if self.factors is None:
-                self.factors = np.ones((self.n, maps.factors.shape[1]))
-            self.factors[rows] = maps.factors
 
     def copy_plants(self, rows: np.ndarray, source: BAUVYawRows, source_rows: np.ndarray) -> None:
         """Rows ``rows`` take over the plants of ``source_rows`` of ``source`` (same layout, per-row plants)."""
         self._store[:, rows] = source._store[:, source_rows]
         if self.wave_omegas:
             self.W[:, :, rows] = source.W[:, :, source_rows]
-        if source.factors is not None:
-            if self.factors is None:
-                self.factors = np.ones_like(source.factors)
-            self.factors[rows] = source.factors[source_rows]
 
     def start(self, rows: np.ndarray, r0: np.ndarray) -> None:
         """New episodes in ``rows``: x(0) = 0, position 0, y_m(0) = 0, command sample ``r0`` = r(0)."""
