@@ -2,10 +2,11 @@
 
 :func:`batched_node_maps` gives, for ``m`` factor rows, the maps of (4.6) at the quadrature
 nodes of one decision interval, the same as :func:`auv_envs.models.bauv.sampled_data_model`
-per plant (to ~1e-14 relative) without a 23x23 matrix exponential per plant: closed formulas
-on arrays of plants (plant last), the functions of the 2x2 plant block as ``alpha I + beta a``
-(Cayley-Hamilton) and one 2x2 complex solve per exosystem rotation block, with the matrix
-exponential as the fallback near resonance. Pure numpy/scipy (no gymnasium).
+per plant (to ~1e-13 of each map's largest entry) without a 23x23 matrix exponential per
+plant: closed formulas on arrays of plants (plant last), the functions of the 2x2 plant block
+as ``alpha I + beta a`` (Cayley-Hamilton) and one 2x2 complex solve per exosystem rotation
+block, with the matrix exponential as the fallback near resonance. Pure numpy/scipy (no
+gymnasium).
 """
 
 from __future__ import annotations
@@ -114,8 +115,8 @@ def batched_node_maps(
     (:func:`_node_functions`, truncated below 2^-56). The exosystem's rotation blocks ``R_b``
     (fin harmonics ``k w``, each wave harmonic's ``w_w``) give ``Y_b e^{R_b tau} - e^{A tau} Y_b``
     with ``A Y_b - Y_b R_b = -F_b`` (a Sylvester equation: one 2x2 complex solve). Agrees with
-    :func:`sampled_data_model` to ~1e-14 relative (``tests/test_bauv_model.py``). Where an
-    eigenvalue of ``A`` is within :data:`SYLVESTER_SEPARATION` of ``+-i w_b`` (a resonance the
+    :func:`sampled_data_model` to ~1e-13 of each map's largest entry (``tests/test_bauv_model.py``).
+    Where an eigenvalue of ``A`` is within :data:`SYLVESTER_SEPARATION` of ``+-i w_b`` (a resonance the
     BAUV's slow, real modes never reach) the Sylvester solve would lose accuracy: that plant is
     computed by :func:`sampled_data_model` and listed in ``fallback_rows``.
     """
@@ -211,9 +212,8 @@ def batched_node_maps(
     forced -= propagate(y_fin.imag.sum(axis=0))
     columns[:, :, 3] = forced[:, :, 1]  # Bd (input beta phi), du (input phi)
     columns[:, :, 4] = forced[:, :, 0]
-    for j, component in enumerate(
-        components
-    ):  # X_w(tau) = Y_w e^{R tau} - e^{A tau} Y_w, e^{R tau} = [[c, s], [-s, c]]
+    # Each wave harmonic: X_w(tau) = Y_w e^{R tau} - e^{A tau} Y_w, e^{R tau} = [[c, s], [-s, c]].
+    for j, component in enumerate(components):
         W = component.input_matrix()  # (F_w, M_w) from the harmonic's (sin, cos): the same for every plant
         b = slice(n_h + j, n_h + j + 1)
         y_w = solve(np.full((1, m), W[0, 0] + 1j * W[0, 1]), np.full((1, m), W[1, 0] + 1j * W[1, 1]), b)[0]
@@ -275,9 +275,8 @@ def _node_functions(tr: np.ndarray, det: np.ndarray, norm: np.ndarray, h: float,
         degree += 1
     m = len(tr)
     powers = np.empty((degree + 1, 2, m))  # (p_j, q_j)
-    powers[0, 0], powers[0, 1] = 1.0, 0.0
-    if degree >= 1:
-        powers[1, 0], powers[1, 1] = 0.0, 1.0
+    powers[0, 0], powers[0, 1] = 1.0, 0.0  # a^0 = I
+    powers[1, 0], powers[1, 1] = 0.0, 1.0  # a^1 = a (degree >= 1)
     for j in range(1, degree):
         np.multiply(powers[j, 1], -det, out=powers[j + 1, 0])
         np.multiply(powers[j, 1], tr, out=powers[j + 1, 1])
