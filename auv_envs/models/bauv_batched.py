@@ -72,23 +72,17 @@ class BatchedNodeMaps:
 SYLVESTER_SEPARATION = 1e-6
 
 
-def _checked_factors(factors: np.ndarray) -> np.ndarray:
-    """``factors`` as a float array of shape (m, 12), or a ValueError naming the expected shape."""
+def perturbed_parameter_arrays(params: BAUVParameters, factors: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`perturb_parameters` for ``m`` factor rows at once: ``{name: factor * nominal}`` for
+    every name of :data:`PLANT_FACTOR_NAMES`, shape ``(m,)`` (coefficients) or ``(m, 2N+1)``
+    (fin vectors); the same values bit for bit. ``factors`` has shape ``(m, 12)``, columns in
+    :data:`PLANT_FACTOR_NAMES` order."""
     factors = np.asarray(factors, dtype=float)
     if factors.ndim != 2 or factors.shape[1] != len(PLANT_FACTOR_NAMES) or not np.isfinite(factors).all():
         raise ValueError(
             f"factors must be a finite array of shape (m, {len(PLANT_FACTOR_NAMES)}) "
             f"(columns {list(PLANT_FACTOR_NAMES)}), got shape {factors.shape}"
         )
-    return factors
-
-
-def perturbed_parameter_arrays(params: BAUVParameters, factors: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`perturb_parameters` for ``m`` factor rows at once: ``{name: factor * nominal}`` for
-    every name of :data:`PLANT_FACTOR_NAMES`, shape ``(m,)`` (coefficients) or ``(m, 2N+1)``
-    (fin vectors); the same values bit for bit. ``factors`` has shape ``(m, 12)``, columns in
-    :data:`PLANT_FACTOR_NAMES` order."""
-    factors = _checked_factors(factors)
     out = {}
     for name, column in zip(PLANT_FACTOR_NAMES, factors.T, strict=True):
         nominal = getattr(params, name)
@@ -120,12 +114,12 @@ def batched_node_maps(
     BAUV's slow, real modes never reach) the Sylvester solve would lose accuracy: that plant is
     computed by :func:`sampled_data_model` and listed in ``fallback_rows``.
     """
-    factors = _checked_factors(factors)
+    perturbed = perturbed_parameter_arrays(params, factors)
     if int(cycles_per_decision) != cycles_per_decision or cycles_per_decision < 1:
         raise ValueError(f"cycles_per_decision must be a positive integer, got {cycles_per_decision!r}")
+    factors = np.asarray(factors, dtype=float)
     m, p, U = len(factors), params, params.U
-    scaled = dict(zip(PLANT_FACTOR_NAMES, factors.T, strict=True))  # (m,) factor per name
-    Y_rdot, Y_vdot, Y_r, Y_v, N_rdot, N_vdot, N_r, N_v = (scaled[k] * getattr(p, k) for k in HYDRODYNAMIC_COEFFICIENTS)
+    Y_rdot, Y_vdot, Y_r, Y_v, N_rdot, N_vdot, N_r, N_v = (perturbed[k] for k in HYDRODYNAMIC_COEFFICIENTS)
     # continuous_matrices (2.8)-(2.9) on (2, 2, m) arrays: the mass matrix's inverse (B_v's rows
     # v, r) and a = mass^-1 damping, the (v, r) block of A.
     mass = np.array([[p.m - Y_vdot, p.m * p.X_G - Y_rdot], [p.m * p.X_G - N_vdot, p.Iz - N_rdot]])
@@ -138,9 +132,8 @@ def batched_node_maps(
     # The fins' net force and moment (2.5) per input (fin c: phi, fin v: beta phi): the constant
     # terms (2, m) and the harmonics k = 1..N_h as complex amplitudes sin + i cos, (2, N_h, m).
     n_h = p.n_harmonics
-    series = {k: np.asarray(getattr(p, k), dtype=float) for k in FIN_VECTORS}
-    constant = {k: v[0] * scaled[k] for k, v in series.items()}
-    harmonic = {k: np.multiply.outer(v[1::2] + 1j * v[2::2], scaled[k]) for k, v in series.items()}
+    constant = {k: perturbed[k][:, 0] for k in FIN_VECTORS}
+    harmonic = {k: (perturbed[k][:, 1::2] + 1j * perturbed[k][:, 2::2]).T for k in FIN_VECTORS}
     load_0 = [
         net_fin_load(constant[f], constant[mo], p.fin_offset, p.n_fins) for f, mo in (("f_a", "m_a"), ("f_b", "m_b"))
     ]
