@@ -58,6 +58,7 @@ from agents.features import FeatureMap, FeatureWrapper, default_feature_map
 from agents.hyperparams import algorithm_kwargs, load_hyperparams, normalize_kwargs
 from agents.loading import custom_objects, default_policy, load_model, read_zip
 from agents.multirun import several_runs
+from agents.residual import Residual, ResidualWrapper
 from agents.training import (
     Interrupt,
     RunRecord,
@@ -124,9 +125,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--scenarios", default=None, help="glob of the final table's scenarios (default: matching)")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop training after this wall time")
+    parser.add_argument(
+        "--residual",
+        default=None,
+        metavar="CONTROLLER",
+        help="train a residual agent: the network corrects this baseline controller's action (agents.residual)",
+    )
+    parser.add_argument(
+        "--residual-scale", type=float, default=None, help="the correction's share of the action range (default 0.25)"
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the machine is shared)")
     parser.add_argument("--verbose", type=int, default=0)
     return parser
+
+
+def training_residual(args: argparse.Namespace) -> Residual | None:
+    """The :class:`Residual` of ``--residual``/``--residual-scale`` (None without ``--residual``)."""
+    if args.residual is None:
+        if args.residual_scale is not None:
+            raise ValueError("--residual-scale needs --residual CONTROLLER")
+        return None
+    scale = {} if args.residual_scale is None else {"scale": args.residual_scale}
+    return Residual(base=args.residual, **scale)
 
 
 # ---------------------------------------------------------------------- environment construction
@@ -153,12 +173,20 @@ class HeldOutSeeds(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def make_training_env(env_id: str, env_kwargs: dict[str, Any], feature_map: FeatureMap, monitor_file: str | None):
+def make_training_env(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    feature_map: FeatureMap,
+    monitor_file: str | None,
+    residual: Residual | None = None,
+):
     from stable_baselines3.common.monitor import Monitor
 
     def factory() -> gym.Env:
-        env = gym.make(env_id, **env_kwargs)
-        return FeatureWrapper(Monitor(env, monitor_file), feature_map)
+        env: gym.Env = Monitor(gym.make(env_id, **env_kwargs), monitor_file)
+        if residual is not None:  # below the features: the base controller reads the raw observations
+            env = ResidualWrapper(env, residual)
+        return FeatureWrapper(env, feature_map)
 
     return factory
 
@@ -304,6 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(problem)
     try:
         cli_kwargs = parse_env_kwargs(args.env_kwargs)
+        residual = training_residual(args)
         resume_file = agents.model_path(args.resume) if args.resume else None
         resume_meta = agents.read_metadata(resume_file) if resume_file else None
         if resume_meta is not None and (resume_meta["env_id"], resume_meta["algo"]) != (args.env, args.algo):
@@ -312,6 +341,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"not --env {args.env} --algo {args.algo}"
             )
         if resume_meta is not None:
+            saved = resume_meta.get("residual")
+            if args.residual is None and saved is not None:
+                residual = Residual.from_dict(saved)  # a resumed run keeps its base controller
+            elif (residual.to_dict() if residual else None) != saved:
+                raise ValueError(f"--residual differs from the resumed model's residual {saved}")
             settings = _resume_settings(args, resume_meta)
         else:
             settings = load_hyperparams(args.algo, args.env, args.hyperparams)
@@ -332,6 +366,8 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs = dict(TRAINING_DEFAULTS.get(args.env, {}), **(settings.get("env_kwargs") or {}), **cli_kwargs)
     try:
         probe = gym.make(args.env, **env_kwargs)
+        if residual is not None:
+            residual.build(probe)  # the base controller must fit the training env (observation mode)
         n_stack = settings.get("frame_stack")
         if n_stack is None and args.algo in agents.RECURRENT_ALGORITHMS:
             n_stack = 1  # the LSTM is the memory: one feature frame (recorded as the feature map's n_stack)
@@ -366,12 +402,15 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     venv: Any = DummyVecEnv(
-        [make_training_env(args.env, env_kwargs, feature_map, str(out / "monitor" / str(i))) for i in range(n_envs)]
+        [
+            make_training_env(args.env, env_kwargs, feature_map, str(out / "monitor" / str(i)), residual)
+            for i in range(n_envs)
+        ]
     )
     venv.seed(args.seed)
     eval_seeds = [args.seed + HELD_OUT_SEED_OFFSET + i for i in range(max(1, args.eval_episodes))]
     eval_venv: Any = DummyVecEnv(
-        [lambda: HeldOutSeeds(make_training_env(args.env, env_kwargs, feature_map, None)(), eval_seeds)]
+        [lambda: HeldOutSeeds(make_training_env(args.env, env_kwargs, feature_map, None, residual)(), eval_seeds)]
     )
     if norm_kwargs is not None:
         venv = VecNormalize(venv, **{"gamma": float(settings.get("gamma", 0.99)), **norm_kwargs})
@@ -416,6 +455,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_kwargs": env_kwargs,
         "control_limit": float(getattr(probe.unwrapped, "control_limit", 1.0)),
         "features": feature_map.to_dict(),
+        "residual": residual.to_dict() if residual is not None else None,
         "seed": args.seed,
         "hyperparams": settings,
         "command": "python train.py " + " ".join(shlex.quote(a) for a in argv),

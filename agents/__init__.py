@@ -28,6 +28,8 @@ agent exactly as a baseline.
   ``interrupted``     ``true`` if a signal stopped the run that saved this model
   ``budget_reached``  ``true`` if ``--max-minutes`` ended training (``train_seconds`` reached the
                       budget; counted over resumes): the run is complete with fewer steps
+  ``residual``        absent or ``null`` for a plain agent; for a residual agent
+                      (:mod:`agents.residual`) its ``base`` controller, ``scale`` and ``design``
   ==================  ==================================================================
 
 The returned policy also carries ``env_id`` and ``env_kwargs`` (the training keywords an
@@ -52,6 +54,7 @@ import gymnasium as gym
 from agents.features import FeatureMap, FeatureWrapper, default_feature_map
 from agents.loading import load_model, validate_metadata
 from agents.policy import LearnedPolicy
+from agents.residual import Residual
 
 __all__ = [
     "ALGORITHMS",
@@ -186,6 +189,7 @@ def load(path: str | Path, env: gym.Env | None = None, *, label: str | None = No
         normalization=meta.get("normalization"),
         control_limit=meta["control_limit"],
         label=label or model_file.stem,
+        residual=Residual.from_dict(meta["residual"]) if meta.get("residual") is not None else None,
     )
     trained = dict(meta.get("env_kwargs", {}))
     policy.env_id = meta["env_id"]

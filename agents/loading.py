@@ -37,6 +37,7 @@ import numpy as np
 from agents.features import FeatureMap
 from agents.hyperparams import algorithm_kwargs
 from agents.policy import check_normalization
+from agents.residual import Residual
 from auv_envs.settings import SettingError, check_choice, check_int, check_real
 
 __all__ = ["ZipContents", "custom_objects", "default_policy", "load_model", "read_zip", "validate_metadata"]
@@ -114,6 +115,8 @@ def validate_metadata(meta: Any, source: Any, algorithms: dict[str, str]) -> dic
             check_real("train_seconds", meta["train_seconds"], 0.0, unit="s")
         if meta.get("evaluations") is not None:
             evaluation_history(meta, source)
+        if meta.get("residual") is not None:
+            Residual.from_dict(meta["residual"])
     except (SettingError, TypeError) as err:
         raise _refuse(source, str(err)) from None
     return meta

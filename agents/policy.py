@@ -9,6 +9,10 @@ at an episode start, as RecurrentPPO's own ``predict`` does (it multiplies the s
 ``1 - episode_start``). If the evaluation env's physical control limit differs from the
 training env's, the normalized action is rescaled so that the *physical* control is the one
 the network meant (``a_eval = a_train * limit_train / limit_eval``, then clipped).
+
+A residual agent (:mod:`agents.residual`) adds its network's action, times the residual's
+``scale``, to the action of its base controller, which the policy builds on the evaluation
+env's nominal model and drives with its own ``predict`` (its rows start with this policy's).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.features import FeatureMap
+from agents.residual import Residual, combine
 from auv_envs.settings import SettingError, check_real
 from baselines.base import ControllerState, Policy
 
@@ -72,6 +77,7 @@ class LearnedPolicy(Policy):
         normalization: dict[str, Any] | None = None,
         control_limit: float | None = None,
         label: str = "agent",
+        residual: Residual | None = None,
     ) -> None:
         super().__init__(env)
         expected = (feature_map.obs_dim,)
@@ -94,6 +100,9 @@ class LearnedPolicy(Policy):
         #: Whether the network is recurrent (its LSTM states are part of the per-row state).
         self.recurrent = self._lstm_shape is not None
         self.label = label
+        #: The residual setting and the base controller it corrects (None: a plain agent).
+        self.residual = residual
+        self.base = residual.build(env) if residual is not None else None
         #: Set by :func:`agents.load`: the training env id and the keywords an evaluation env needs.
         self.env_id: str | None = getattr(getattr(self.env, "spec", None), "id", None)
         self.env_kwargs: dict[str, Any] = {}
@@ -120,6 +129,10 @@ class LearnedPolicy(Policy):
             layers, _, size = self._lstm_shape
             state["lstm_hidden"] = np.zeros((n, layers, size), dtype=np.float32)
             state["lstm_cell"] = np.zeros((n, layers, size), dtype=np.float32)
+        if self.base is not None:
+            # 1 for the rows that start an episode in the next call (the base class re-initializes
+            # the state of every starting row): the base controller's episode_start.
+            state["base_start"] = np.ones(n)
         return state
 
     def network_input(self, observation: np.ndarray, state: ControllerState) -> np.ndarray:
@@ -143,11 +156,25 @@ class LearnedPolicy(Policy):
         else:
             actions, _ = self.model.predict(features, deterministic=True)
         actions = np.asarray(actions, dtype=np.float64).reshape(len(observation), -1)
-        # The env applies the clipped action; the memory records what the plant received.
+        # The memory records the network's clipped action (for a residual agent: its correction), as
+        # the feature wrapper does in training.
         self.feature_map.record_action(actions, state)
         if self.action_scale != 1.0:
             actions = actions * self.action_scale
+        # The base steps last, on finite actions only: a refused step leaves every state as it was.
+        if self.base is not None and np.isfinite(actions).all():
+            starts = state["base_start"] > 0.0
+            base_actions, _ = self.base.predict(observation, episode_start=starts)
+            state["base_start"] = np.zeros(len(observation))
+            actions = combine(base_actions, actions, self.residual.scale)
         return actions
 
+    def reset(self) -> None:
+        super().reset()
+        if self.base is not None:
+            self.base.reset()
+
     def __repr__(self) -> str:
+        if self.residual is not None:
+            return f"LearnedPolicy({self.label!r}, residual on {self.residual.base!r})"
         return f"LearnedPolicy({self.label!r})"
