@@ -136,6 +136,14 @@ def family_kind(zips: list[Path]) -> tuple[str, str]:
     return ENV_PLANTS[env_id], (meta.get("env_kwargs") or {}).get("observation", "state")
 
 
+def family_note(zips: list[Path]) -> str:
+    """`` (residual agent on `BASE`, scale S)`` for a family of residual agents, else empty."""
+    residual = json.loads(zips[0].with_suffix(".json").read_text()).get("residual")
+    if not isinstance(residual, dict):
+        return ""
+    return f" (residual agent on `{residual.get('base')}`, scale {residual.get('scale')})"
+
+
 def run(command: list[str]) -> None:
     print("$ " + " ".join(command), flush=True)
     subprocess.run(command, check=True, cwd=ROOT)
@@ -220,9 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         for i, family in enumerate(present):
             figure = args.figures / (goal.figure if i == 0 else goal.figure.replace(".png", f"_{family}.png"))
             pooled = report(goal, folders, f"agent:{family}-seed*", args.out / f"{family}-pooled.md", figure)
-            sections.append(
-                f"`{family}`, {len(found[family])} seed{'s' if len(found[family]) != 1 else ''} pooled:\n\n{pooled}"
-            )
+            count = f"{len(found[family])} seed{'s' if len(found[family]) != 1 else ''}"
+            sections.append(f"`{family}`{family_note(found[family])}, {count} pooled:\n\n{pooled}")
             sections.append(f"![performance profile, {family}]({args.figures.name}/{figure.name})\n")
             for zip_path in found[family]:
                 seed_md = args.out / f"{zip_path.stem}-report.md"
