@@ -115,6 +115,10 @@ class LearnedPolicy(Policy):
         if control_limit is not None and env_limit is not None:
             self.action_scale = control_limit / check_real("env control_limit", env_limit, 0.0, low_open=True)
         normalization = check_normalization(normalization, feature_map.dim)
+        #: The training env's physical control for action 1 [rad] and the frozen normalization
+        #: statistics, as given (what :meth:`for_env` rebuilds the agent from).
+        self.training_control_limit = control_limit
+        self.normalization_stats = normalization
         if normalization is not None and not normalization.get("norm_obs", True):
             normalization = None  # VecNormalize scaled only the rewards: the observations pass unchanged
         self.normalization = normalization
@@ -173,6 +177,22 @@ class LearnedPolicy(Policy):
         super().reset()
         if self.base is not None:
             self.base.reset()
+
+    def for_env(self, env: gym.Env) -> LearnedPolicy:
+        """This agent for ``env`` (e.g. the evaluation's scenario env): the same network, features and
+        normalization, the control-limit compensation for ``env``'s limit and, for a residual agent,
+        its base designed on ``env``'s nominal model (and accepting ``env``'s observations)."""
+        policy = LearnedPolicy(
+            env,
+            self.model,
+            self.feature_map,
+            normalization=self.normalization_stats,
+            control_limit=self.training_control_limit,
+            label=self.label,
+            residual=self.residual,
+        )
+        policy.env_id, policy.env_kwargs, policy.metadata = self.env_id, dict(self.env_kwargs), self.metadata
+        return policy
 
     def __repr__(self) -> str:
         if self.residual is not None:

@@ -158,10 +158,22 @@ def test_train_py_trains_saves_and_reloads_a_residual_agent(tmp_path: Path, caps
     meta = agents.read_metadata(out / "model.zip")
     assert meta["residual"] == {"base": "lqi-output", "scale": 0.3, "design": {}}
     env = gym.make("BAUVYaw-v0", scenario="ch5-A2", observation="output")
-    policy = agents.load(out, env)
+    policy = agents.load(out)  # on the training env, as the evaluation loads it
     assert policy.residual == Residual("lqi-output", scale=0.3) and policy.base.name == "lqi-output"
-    trace = rollout(env, policy, seed=0)
+    trace = rollout(env, policy.for_env(env), seed=0)
     assert trace.status == "ok"
+    # The evaluation sets the agent up for each scenario env (LearnedPolicy.for_env): the base is
+    # designed on that env and takes its observations; the training env's bounds are narrower (the
+    # turn's command leaves them: its base refused the observation before for_env existed).
+    from baselines.evaluation import plan_rows, run_evaluation
+
+    turn = gym.make("BAUVYaw-v0", scenario="ch5-A7", observation="output")
+    assert turn.observation_space.high[1] > policy.observation_space.high[1]
+    evaluation = run_evaluation(plan_rows(["ch5-A7"], ["heading-pd"], agents=[str(out / "model.zip")]), episodes=2)
+    (row,) = [row for row in evaluation.rows if row.kind == "agent"]
+    assert row.status_counts.get("failed", 0) == 0 and row.status in ("ok", "terminated"), row.reason
+    bound = policy.for_env(turn)
+    assert bound.base.observation_space == turn.observation_space and bound.model is policy.model
     # Tampered metadata is refused with the field named; a base that does not fit the env too.
     meta["residual"] = {"base": "lqi-output", "scale": -1}
     (out / "model.json").write_text(json.dumps(meta))

@@ -107,6 +107,8 @@ def _build(task: Task) -> tuple[gym.Env, Any, dict[str, Any]]:
     env = gym.make(task.env_id, disable_env_checker=True, **env_kwargs)
     if task.controller.kind == BASELINE:
         policy = baselines.make(task.controller.target, env, **dict(task.design))
+    elif callable(getattr(policy, "for_env", None)):  # the loaded policy, set up for this env
+        policy = policy.for_env(env)
     return env, policy, env_kwargs
 
 

@@ -2,9 +2,11 @@
 
 A source turns a target string (for ``--agent PATH``: a file path) into a policy with the
 baselines' interface: ``predict(observation, state, episode_start, deterministic)``, optionally
-``reset()``, and optionally ``env_id`` (the environment it was made for) and ``env_kwargs``
-(the env keywords it needs to observe what it expects). The evaluation names no package that
-provides sources; packages above it register theirs:
+``reset()``, ``env_id`` (the environment it was made for), ``env_kwargs`` (the env keywords it
+needs to observe what it expects) and ``for_env(env)`` (the policy set up for one env the
+evaluation built, called for every env: a trained agent's control-limit compensation, a residual
+agent's base controller designed on that env's nominal model). The evaluation names no package
+that provides sources; packages above it register theirs:
 
 * as an entry point of the group :data:`ENTRY_POINT_GROUP` in their ``pyproject.toml``
   (the project's ``agents`` package registers ``agent = "agents.source:SOURCE"``), found
