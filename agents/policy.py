@@ -103,6 +103,8 @@ class LearnedPolicy(Policy):
         #: The residual setting and the base controller it corrects (None: a plain agent).
         self.residual = residual
         self.base = residual.build(env) if residual is not None else None
+        if self.base is not None:  # the agent counts nothing itself: its diagnostics are its base's
+            self.diagnostics = self.base.diagnostics
         #: Set by :func:`agents.load`: the training env id and the keywords an evaluation env needs.
         self.env_id: str | None = getattr(getattr(self.env, "spec", None), "id", None)
         self.env_kwargs: dict[str, Any] = {}

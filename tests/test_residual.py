@@ -110,6 +110,7 @@ def test_batched_rows_are_single_rows_and_a_refused_call_changes_nothing() -> No
             for key, value in batch.base.internal_state.items():
                 np.testing.assert_array_equal(value, base_before[key])
     assert batch.base.internal_state["q"].any()  # the base's integrator did run
+    assert batch.diagnostics is batch.base.diagnostics and "saturation_events" in batch.diagnostics
 
 
 @pytest.mark.parametrize(
