@@ -25,6 +25,8 @@ DivePlane settling time within 1.2x (IQM >= 1/1.2) of the best baseline.
 from __future__ import annotations
 
 import argparse
+import csv
+import fnmatch
 import json
 import re
 import subprocess
@@ -188,7 +190,8 @@ def baseline_scores(goal: Goal, folder: Path) -> str:
     names = goal.baselines.split(",") if goal.baselines else sorted(c for c in data if not c.startswith("agent:"))
     names = [b for b in names if all(s in data[b] for s in scenarios)]  # the thesis controllers are per chapter
     result = report_numbers(data, names, names, scenarios, goal=goal.goal)
-    lines = ["| baseline | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
+    header = "| baseline | " + " | ".join(scenarios) + " | at the control limit |"
+    lines = [header, "|---|" + "---|" * (len(scenarios) + 1)]
     for name in names:
         cells = []
         for s in scenarios:
@@ -196,8 +199,27 @@ def baseline_scores(goal: Goal, folder: Path) -> str:
             point, low, high = task["iqm"]
             done, total = task["completed"]
             cells.append(f"{point:.2f} [{low:.2f}, {high:.2f}] {done}/{total}")
+        cells.append(limit_text(at_limit([folder], name, goal.scenarios)))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def at_limit(folders: list[Path], label: str, scenarios: str) -> tuple[int, int, float]:
+    """``(episodes with the control at its limit, episodes, the longest such time [s])`` of the
+    controllers ``label`` (a glob) on ``scenarios``, from ``runs.csv`` (``time_saturated``)."""
+    cases = set(scenarios.split(","))
+    times = []
+    for folder in folders:
+        with open(folder / "runs.csv", newline="") as handle:
+            for row in csv.DictReader(handle):
+                if row["scenario"] in cases and fnmatch.fnmatchcase(row["controller"], label):
+                    times.append(float(row["time_saturated"] or 0.0))
+    return sum(t > 0.0 for t in times), len(times), max(times, default=0.0)
+
+
+def limit_text(counts: tuple[int, int, float]) -> str:
+    saturated, total, longest = counts
+    return f"{saturated}/{total}" + (f" (at most {longest:.3g} s)" if saturated else "")
 
 
 def overall(text: str) -> str:
@@ -253,6 +275,8 @@ def main(argv: list[str] | None = None) -> int:
             figure = args.figures / (goal.figure if i == 0 else goal.figure.replace(".png", f"_{family}.png"))
             pooled = report(goal, folders, f"agent:{family}-seed*", args.out / f"{family}-pooled.md", figure)
             count = f"{len(found[family])} seed{'s' if len(found[family]) != 1 else ''}"
+            limit = limit_text(at_limit(folders[1:], f"agent:{family}-seed*", goal.scenarios))
+            pooled += f"\nEpisodes with the control at its limit (`time_saturated` > 0): {limit}.\n"
             sections.append(f"`{family}`{family_note(found[family])}, {count} pooled:\n\n{pooled}")
             sections.append(f"![performance profile, {family}]({args.figures.name}/{figure.name})\n")
             for zip_path in found[family]:
