@@ -6,6 +6,7 @@ Example::
     python train.py --env BAUVYaw-v0 --algo ppo --timesteps 300000 --seed 0 --out runs/bauv-ppo
     python train.py --env BAUVYaw-v0 --algo ppo --env-kwargs observation=output --out runs/bauv-ppo-output
     python train.py --env BAUVYaw-v0 --algo recurrent-ppo --env-kwargs observation=output --out runs/bauv-rppo-output
+    python train.py --env BAUVYaw-v0 --algo ppo --residual lqi --out runs/bauv-ppo-residual
     python train.py --env BAUVYaw-v0 --algo ppo --resume runs/bauv-ppo/checkpoints/step_200000.zip --out runs/bauv-ppo
     python train.py --env BAUVYaw-v0 --seeds 0-4 --out runs/bauv-seeds [--backend ray [--address auto]]
     python train.py --env BAUVYaw-v0 --sweep agents/sweeps/bauv-ppo.yml --out runs/bauv-sweep [--address auto]
@@ -26,6 +27,8 @@ score and wall time. SIGINT/SIGTERM (Ctrl-C) finish the current rollout, save th
 metadata and statistics, print the resume command and exit with 128 + the signal number. Output feedback: by
 default an MLP on a stack of 4 feature frames (:mod:`agents.features`); ``--algo recurrent-ppo`` (sb3-contrib's
 RecurrentPPO, the ``contrib`` extra) trains an LSTM policy on one frame instead.
+``--residual CONTROLLER`` trains a residual agent: the network learns a correction of a baseline
+controller's action (:mod:`agents.residual`).
 
 Several seeds (``--seeds``, :mod:`agents.seeds`): one run per seed in ``OUT/seed-S/``, locally
 in sequence or as Ray Tune trials (``--backend ray``, :mod:`agents.raytune`), then
