@@ -8,13 +8,13 @@ and metadata are refused with the field named; train.py trains, saves and reload
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from train_script import load_train_script
 
 import agents
 import auv_envs  # noqa: F401
@@ -139,15 +139,8 @@ def test_bad_base_designs_and_observation_modes_are_refused() -> None:
         Residual("lqi-output").build(env)
 
 
-def _load_train():
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_train_py_trains_saves_and_reloads_a_residual_agent(tmp_path: Path, capsys) -> None:
-    train = _load_train()
+    train = load_train_script()
     hyperparams = tmp_path / "tiny.yml"
     hyperparams.write_text(
         "BAUVYaw-v0:\n  n_envs: 2\n  policy: 'MlpPolicy'\n  n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n"

@@ -24,6 +24,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from train_script import load_train_script
+
 import agents
 import auv_envs  # noqa: F401
 import baselines
@@ -35,14 +37,7 @@ from baselines.evaluation.rollout import rollout
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load_train():
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-train = _load_train()
+train = load_train_script()
 
 TINY_PPO = """\
 BAUVYaw-v0:

@@ -16,6 +16,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("yaml")
 
+from train_script import load_train_script
+
 import agents
 import auv_envs
 from agents.features import FeatureWrapper
@@ -25,13 +27,6 @@ from agents.zoo import read_vecnormalize, read_zoo_yaml
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "agents" / "hyperparams"
 needs_zoo = pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None, reason="rl_zoo3 is not installed")
-
-
-def _train_module():
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _chain(env: gym.Env) -> list[str]:
@@ -63,7 +58,7 @@ def test_zoo_and_train_py_build_the_same_experiment(algo, train_id, base_id, cli
     from rl_zoo3.utils import get_wrapper_class
     from stable_baselines3.common.env_util import make_vec_env
 
-    train = _train_module()
+    train = load_train_script()
     settings = load_hyperparams(algo, base_id)
     zoo = _zoo_section(algo, train_id)
     assert zoo == settings  # hyperparameters, normalization and wrapper: one section
