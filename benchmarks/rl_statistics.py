@@ -32,6 +32,7 @@ import re
 import subprocess
 import sys
 import time
+from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -182,9 +183,9 @@ def report(goal: Goal, folders: list[Path], agent: str, markdown: Path, figure: 
     return markdown.read_text()
 
 
-def baseline_scores(goal: Goal, folder: Path) -> str:
-    """The goal's baselines scored like the agents (IQM [95 % CI], completed/runs per case): a
-    markdown table."""
+def baseline_scores(goal: Goal, folder: Path, limits: dict[str, list[float]]) -> str:
+    """The goal's baselines scored like the agents (IQM [95 % CI], completed/runs per case, and the
+    episodes at the control limit from ``limits``, :func:`limit_times`): a markdown table."""
     data = read_runs([folder], goal.metric)
     scenarios = goal.scenarios.split(",")
     names = goal.baselines.split(",") if goal.baselines else sorted(c for c in data if not c.startswith("agent:"))
@@ -199,27 +200,33 @@ def baseline_scores(goal: Goal, folder: Path) -> str:
             point, low, high = task["iqm"]
             done, total = task["completed"]
             cells.append(f"{point:.2f} [{low:.2f}, {high:.2f}] {done}/{total}")
-        cells.append(limit_text(at_limit([folder], name, goal.scenarios)))
+        cells.append(limit_text(limits[name]))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def at_limit(folders: list[Path], label: str, scenarios: str) -> tuple[int, int, float]:
-    """``(episodes with the control at its limit, episodes, the longest such time [s])`` of the
-    controllers ``label`` (a glob) on ``scenarios``, from ``runs.csv`` (``time_saturated``)."""
+def limit_times(folders: list[Path], scenarios: str) -> dict[str, list[float]]:
+    """``{controller: [time at the control limit per episode [s]]}`` on ``scenarios``, from the
+    folders' ``runs.csv`` (``time_saturated``), each file read once."""
     cases = set(scenarios.split(","))
-    times = []
+    times: dict[str, list[float]] = defaultdict(list)
     for folder in folders:
         with open(folder / "runs.csv", newline="") as handle:
             for row in csv.DictReader(handle):
-                if row["scenario"] in cases and fnmatch.fnmatchcase(row["controller"], label):
-                    times.append(float(row["time_saturated"] or 0.0))
-    return sum(t > 0.0 for t in times), len(times), max(times, default=0.0)
+                if row["scenario"] in cases:
+                    times[row["controller"]].append(float(row["time_saturated"] or 0.0))
+    return times
 
 
-def limit_text(counts: tuple[int, int, float]) -> str:
-    saturated, total, longest = counts
-    return f"{saturated}/{total}" + (f" (at most {longest:.3g} s)" if saturated else "")
+def matching(limits: dict[str, list[float]], label: str) -> list[float]:
+    """The times of every controller whose label matches the glob ``label``."""
+    return [t for name, times in limits.items() if fnmatch.fnmatchcase(name, label) for t in times]
+
+
+def limit_text(times: list[float]) -> str:
+    """``saturated/episodes (at most T s)`` of the episodes' times at the control limit."""
+    saturated = sum(t > 0.0 for t in times)
+    return f"{saturated}/{len(times)}" + (f" (at most {max(times):.3g} s)" if saturated else "")
 
 
 def overall(text: str) -> str:
@@ -270,12 +277,13 @@ def main(argv: list[str] | None = None) -> int:
             continue
         folders = [args.out / f"{goal.plant}-baselines", *(args.out / z.stem for f in present for z in found[f])]
         sections.append(f"**{goal.title}**\n")
+        limits = limit_times(folders, goal.scenarios)
         per_seed = ["| agent | training seed | IQM [95 % CI] over the cases |", "|---|---|---|"]
         for i, family in enumerate(present):
             figure = args.figures / (goal.figure if i == 0 else goal.figure.replace(".png", f"_{family}.png"))
             pooled = report(goal, folders, f"agent:{family}-seed*", args.out / f"{family}-pooled.md", figure)
             count = f"{len(found[family])} seed{'s' if len(found[family]) != 1 else ''}"
-            limit = limit_text(at_limit(folders[1:], f"agent:{family}-seed*", goal.scenarios))
+            limit = limit_text(matching(limits, f"agent:{family}-seed*"))
             pooled += f"\nEpisodes with the control at its limit (`time_saturated` > 0): {limit}.\n"
             sections.append(f"`{family}`{family_note(found[family])}, {count} pooled:\n\n{pooled}")
             sections.append(f"![performance profile, {family}]({args.figures.name}/{figure.name})\n")
@@ -284,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
                 seed_text = report(goal, folders, f"agent:{zip_path.stem}", seed_md, None)
                 per_seed.append(f"| {family} | {zip_path.stem.rsplit('seed', 1)[1]} | {overall(seed_text)} |")
         sections.append("Each training seed on its own (the seed-to-seed spread):\n\n" + "\n".join(per_seed) + "\n")
-        table = baseline_scores(goal, args.out / f"{goal.plant}-baselines")
+        table = baseline_scores(goal, args.out / f"{goal.plant}-baselines", limits)
         sections.append(
             "The baselines on the same score (IQM [95 % CI] completed/runs; the reference is one of them, "
             f"its mean over the episodes it completed):\n\n{table}"
