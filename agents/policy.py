@@ -117,10 +117,8 @@ class LearnedPolicy(Policy):
         if control_limit is not None and env_limit is not None:
             self.action_scale = control_limit / check_real("env control_limit", env_limit, 0.0, low_open=True)
         normalization = check_normalization(normalization, feature_map.dim)
-        #: The training env's physical control for action 1 [rad] and the frozen normalization
-        #: statistics, as given (what :meth:`for_env` rebuilds the agent from).
+        #: The training env's physical control for action 1 [rad], as given (:meth:`for_env` reuses it).
         self.training_control_limit = control_limit
-        self.normalization_stats = normalization
         if normalization is not None and not normalization.get("norm_obs", True):
             normalization = None  # VecNormalize scaled only the rewards: the observations pass unchanged
         self.normalization = normalization
@@ -188,7 +186,7 @@ class LearnedPolicy(Policy):
             env,
             self.model,
             self.feature_map,
-            normalization=self.normalization_stats,
+            normalization=self.normalization,
             control_limit=self.training_control_limit,
             label=self.label,
             residual=self.residual,
