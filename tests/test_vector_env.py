@@ -275,15 +275,17 @@ def test_return_info_false_gives_the_same_trajectories_without_info(env_id: str)
     assert tr2.all() and all(np.array_equal(a, b) for a, b in zip(info1["final_obs"], info2["final_obs"], strict=True))
 
 
+@pytest.mark.parametrize("mode", ["SameStep", "NextStep"])
 @pytest.mark.parametrize("env_id", ["BAUVYaw-v0", "DivePlane-v0"])
-def test_returned_arrays_are_fresh(env_id: str) -> None:
-    """The envs reuse work buffers: no returned array may alias another, a later step's, or the state."""
-    venv = gym.make_vec(env_id, num_envs=N, autoreset_mode="SameStep", duration=1.0)
-    twin = gym.make_vec(env_id, num_envs=N, autoreset_mode="SameStep", duration=1.0)
+def test_returned_arrays_are_fresh(env_id: str, mode: str) -> None:
+    """The envs reuse work buffers: no returned array may alias another, a later step's, or the state
+    (the resets inside a step included: every episode of 1 s ends within the loop)."""
+    venv = gym.make_vec(env_id, num_envs=N, autoreset_mode=mode, duration=1.0)
+    twin = gym.make_vec(env_id, num_envs=N, autoreset_mode=mode, duration=1.0)
     venv.reset(seed=3)
     twin.reset(seed=3)
     previous: list[np.ndarray] = []
-    for act in random_actions(int(round(1.0 / venv.T)), 0.5):
+    for act in random_actions(3 * int(round(1.0 / venv.T)), 0.5):
         obs, reward, terminated, truncated, info = venv.step(act)
         np.testing.assert_array_equal(obs, twin.step(act)[0])  # the scribbles below did not feed back
         arrays = [obs, reward, terminated, truncated]
@@ -294,6 +296,29 @@ def test_returned_arrays_are_fresh(env_id: str) -> None:
             a[...] = 1
         previous = arrays
     assert obs.shape == (N, venv.single_observation_space.shape[0]) and obs.dtype == np.float32
+
+
+@pytest.mark.parametrize("mode", ["SameStep", "NextStep"])
+@pytest.mark.parametrize("env_id", ["BAUVYaw-v0", "DivePlane-v0"])
+def test_positions_handed_out_keep_their_values_through_resets(env_id: str, mode: str) -> None:
+    """info's position arrays (and a SameStep final_info's) keep their step's values through the
+    autoresets of later steps and a reset() after them: the envs write a new position array at a
+    reset once the old one has been handed out."""
+    venv = gym.make_vec(env_id, num_envs=N, autoreset_mode=mode, duration=1.0)
+    venv.reset(seed=3)
+    handed_out: list[tuple[np.ndarray, np.ndarray]] = []  # (the array, a copy of it when returned)
+    ended = 0
+    for act in random_actions(3 * int(round(1.0 / venv.T)), 0.5):
+        _, _, terminated, truncated, info = venv.step(act)
+        ended += int((terminated | truncated).sum())
+        sources = [info] + ([info["final_info"]] if "final_info" in info else [])
+        handed_out += [(d[key], d[key].copy()) for d in sources for key in ("X", "Y") if key in d]
+        if "final_info" in info:  # the vehicle runs ahead at U > 0: the episode's last X is not the reset's 0
+            assert (info["final_info"]["X"][info["_final_info"]] > 0.0).all()
+    venv.reset()
+    assert ended >= N and handed_out
+    for array, value in handed_out:
+        np.testing.assert_array_equal(array, value)
 
 
 def test_time_limit_and_max_episode_steps_inside() -> None:

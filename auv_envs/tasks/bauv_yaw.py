@@ -318,9 +318,12 @@ def clip_observation(obs: np.ndarray, high: np.ndarray) -> np.ndarray:
     """A terminal observation inside ``Box(-high, high)``: NaN (a non-finite termination) as 0,
     values beyond the bounds at the bounds. Only terminating steps can leave the bounds.
 
-    The result of ``np.clip(np.nan_to_num(obs, nan=0.0), -high, high)`` in two passes instead of
-    nan_to_num's six (clip takes +-inf to the bounds; NaN passes clip and is then set to 0)."""
-    out = np.clip(obs, -high, high)
+    The result of ``np.clip(np.nan_to_num(obs, nan=0.0), -high, high)`` in a few passes instead of
+    nan_to_num's six (the bounds take +-inf to themselves; NaN passes them and is then set to 0).
+    ``np.maximum`` then ``np.minimum`` give ``np.clip``'s values (it is defined as that) in a third
+    of its time on the vector env's ``(n, 5)`` float32 observations."""
+    out = np.maximum(obs, -high)
+    np.minimum(out, high, out=out)
     np.copyto(out, 0.0, where=np.isnan(out))
     return out
 
@@ -369,7 +372,7 @@ def step_outcome(error: Any, action: Any, v: Any, yaw_rate: Any, steps_done: Any
     inside = (abs(error) <= task.max_heading_error) & (abs(v) <= MAX_SWAY_SPEED) & (abs(yaw_rate) <= MAX_YAW_RATE)
     if isinstance(inside, np.ndarray):
         terminated = np.logical_not(inside, out=inside)
-        ended = np.flatnonzero(terminated)
+        ended = terminated.nonzero()[0]
         if len(ended):  # the same rule on the ended rows
             finite = np.isfinite(error[ended]) & np.isfinite(v[ended]) & np.isfinite(yaw_rate[ended])
             end = np.where(finite, reward[ended], -task.bound_cost)

@@ -46,7 +46,7 @@ from auv_envs.tasks.bauv_yaw import (
 )
 from auv_envs.trig import cos_sin_from_half_angle
 
-__all__ = ["WAVE_TABLE_ENTRIES", "BAUVYawRow", "BAUVYawRows", "position_rate"]
+__all__ = ["WAVE_TABLE_ENTRIES", "BAUVYawRow", "BAUVYawRows", "DrawnPlants", "position_rate"]
 
 #: Most entries (2K x n_steps) of the table of a wave sum's oscillator states per step (beyond
 #: it, e.g. very long episodes, the sines and cosines are evaluated at every step).
@@ -166,24 +166,33 @@ class BAUVYawRows(_Stepper):
         self._A0 = np.array(self.half_step_start)[:, None]
         self.A = np.repeat(self._A0, n, axis=1)
         self.XY = np.zeros((2, n))
+        self._XY_handed_out = False  # whether views of XY left through position() (then start copies it)
         self.z = np.zeros((REF + 1, n))
         self.z[ONE] = 1.0
         self._start_column = self.z[:CMD, :1].copy()
         self.observation_rows = OBSERVATION_ROWS[task.observation_mode]
 
+    def plant_columns(self, maps: PlantMaps) -> tuple[np.ndarray, np.ndarray | None]:
+        """The store's columns of the plants ``maps`` (m plants): ``(P, loads, factors)`` stacked
+        (rows of the store, m), and the wave terms ``W`` (rows, 2K, m) (None without a wave)."""
+        P, W = self.layout(maps, BATCH_INPUTS)
+        m = P.shape[-1]
+        factors = np.broadcast_to(_ONES, (len(_ONES), m)) if maps.factors is None else maps.factors.T
+        stacked = np.concatenate((P.reshape(-1, m), maps.load_slope, maps.load_offset, factors))
+        return stacked, (W if self.wave_omegas else None)  # without a wave W is zeros and never read
+
     def set_plants(self, rows: np.ndarray, maps: PlantMaps) -> None:
         """Rows ``rows`` step the plants ``maps`` (m = len(rows)) from now on (needs ``per_row_plants``)."""
-        P, W = self.layout(maps, BATCH_INPUTS)
-        factors = np.broadcast_to(_ONES, (len(_ONES), len(rows))) if maps.factors is None else maps.factors.T
-        self._store[:, rows] = np.concatenate((P.reshape(-1, len(rows)), maps.load_slope, maps.load_offset, factors))
-        if self.wave_omegas:  # without a wave W is zeros and never read
+        stacked, W = self.plant_columns(maps)
+        self._store[:, rows] = stacked
+        if W is not None:
             self.W[:, :, rows] = W
 
-    def copy_plants(self, rows: np.ndarray, source: BAUVYawRows, source_rows: np.ndarray) -> None:
-        """Rows ``rows`` take over the plants of ``source_rows`` of ``source`` (same layout, per-row plants)."""
-        self._store[:, rows] = source._store[:, source_rows]
-        if self.wave_omegas:
-            self.W[:, :, rows] = source.W[:, :, source_rows]
+    def install_plants(self, rows: np.ndarray, ahead: DrawnPlants) -> None:
+        """Rows ``rows`` step the plants drawn ahead for them in ``ahead`` from now on."""
+        self._store[:, rows] = ahead.records[rows].T
+        if ahead.W is not None:
+            self.W[:, :, rows] = ahead.W[rows].transpose(1, 2, 0)
 
     def start(self, rows: np.ndarray, r0: np.ndarray) -> None:
         """New episodes in ``rows``: x(0) = 0, position 0, y_m(0) = 0, command sample ``r0`` = r(0)."""
@@ -193,7 +202,8 @@ class BAUVYawRows(_Stepper):
         z[REF, rows] = 0.0
         if self.track_position:
             self.A[:, rows] = self._A0
-            self.XY = self.XY.copy()  # arrays handed out in info stay unchanged
+            if self._XY_handed_out:  # arrays handed out in info stay unchanged
+                self.XY, self._XY_handed_out = self.XY.copy(), False
             self.XY[:, rows] = 0.0
 
     def advance(self, beta: np.ndarray, k: np.ndarray) -> None:
@@ -220,10 +230,16 @@ class BAUVYawRows(_Stepper):
             np.multiply(G[: 2 * N].reshape(2, N, -1), Y[:N], out=G[2 * N :].reshape(2, N, -1))  # v cos, v sin
             dA = self.weights @ G
             self.A += dA[:2]
-            self.XY = self.A + dA[2:]
+            self.XY, self._XY_handed_out = self.A + dA[2:], False
         z[V : PSI + 1] = Y[N - 1 : N + 2]
         z[REF] = z[CMD]
         np.subtract(z[PSI], z[REF], out=z[ERR])
+
+    def position(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(X, Y)`` [m] of every row: views of the current position, kept unchanged by later steps
+        and resets (which write a new array once they have been handed out)."""
+        self._XY_handed_out = True
+        return self.XY[0], self.XY[1]
 
     def observation(self, check_finite: bool = True) -> np.ndarray:
         """``(n, n_obs)`` float32: the cast of z's observation rows, transposed (column-major)."""
@@ -237,6 +253,25 @@ class BAUVYawRows(_Stepper):
         out = self.load_slope * beta
         out += self.load_offset
         return out
+
+
+class DrawnPlants:
+    """The plants drawn ahead for the next episodes of the rows of a :class:`BAUVYawRows`: one
+    row-major record per row, its store column (and wave terms), so that a reset reads each of its
+    rows' records as one contiguous block (the live store is plant-last for the step's product;
+    copying column to column there costs about twice as much)."""
+
+    def __init__(self, rows: BAUVYawRows) -> None:
+        self._rows = rows
+        self.records = np.empty((rows.n, rows._store.shape[0]))
+        self.W = np.empty((rows.n,) + rows.W.shape[:2]) if rows.wave_omegas else None
+
+    def set_plants(self, rows: np.ndarray, maps: PlantMaps) -> None:
+        """The next episodes of ``rows`` step the plants ``maps`` (m = len(rows))."""
+        stacked, W = self._rows.plant_columns(maps)
+        self.records[rows] = stacked.T
+        if W is not None:
+            self.W[rows] = W.transpose(2, 0, 1)
 
 
 class BAUVYawRow(_Stepper):

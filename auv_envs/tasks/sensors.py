@@ -142,17 +142,27 @@ def _biases(spec: SensorSpec, u: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------- the generator
 _MASK64 = 2**64 - 1
 _GOLDEN_INT = 0x9E3779B97F4A7C15
-_GOLDEN = np.uint64(_GOLDEN_INT)
-_MIX1 = np.uint64(0xFF51AFD7ED558CCD)
-_MIX2 = np.uint64(0xC4CEB9FE1A85EC53)
-_S33 = np.uint64(33)
-_S9 = np.uint32(9)
-_ONE_BITS = np.uint32(0x3F800000)  # float32 1.0: with 23 random mantissa bits, a number in [1, 2)
+
+
+def _constant(value: float, dtype: type) -> np.ndarray:
+    """A read-only 0-d array: a ufunc takes one ~0.3 us faster than the NumPy scalar of the same
+    value and dtype (same loop, same result), and the generator makes ~20 such calls per block."""
+    out = np.array(value, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
+_GOLDEN = _constant(_GOLDEN_INT, np.uint64)
+_MIX1 = _constant(0xFF51AFD7ED558CCD, np.uint64)
+_MIX2 = _constant(0xC4CEB9FE1A85EC53, np.uint64)
+_S33 = _constant(33, np.uint64)
+_S9 = _constant(9, np.uint32)
+_ONE_BITS = _constant(0x3F800000, np.uint32)  # float32 1.0: with 23 random mantissa bits, a number in [1, 2)
 # the 32-bit halves of a uint64 viewed as two uint32 (the low half first on little-endian machines)
 _LOW, _HIGH = (0, 1) if sys.byteorder == "little" else (1, 0)
-_TWO = np.float32(2.0)
-_MINUS_TWO = np.float32(-2.0)
-_TAU = np.float32(2.0 * np.pi)
+_TWO = _constant(2.0, np.float32)
+_MINUS_TWO = _constant(-2.0, np.float32)
+_TAU = _constant(2.0 * np.pi, np.float32)
 #: The largest ``|z|`` the generator gives: ``sqrt(-2 ln 2^-23)`` in float32 (``|cos|, |sin| <= 1``
 #: for all 2^23 angles, checked in the tests).
 MAX_ABS_NORMAL = float(np.sqrt(_MINUS_TWO * np.log(np.float32(2.0**-23))))
@@ -344,7 +354,7 @@ class RowSensor:
         self._next_keys = np.zeros((p, n), dtype=np.uint64)
         self._next_noise = np.zeros((c, n), dtype=np.float32)  # the next episodes' step-0 noise
         self._pair_offsets = (np.arange(p, dtype=np.uint64) * _GOLDEN)[:, None]
-        self._stride = np.uint64(p * _GOLDEN_INT & _MASK64)  # one step: P G
+        self._stride = _constant(p * _GOLDEN_INT & _MASK64, np.uint64)  # one step: P G
         self._step_k = np.empty(n, dtype=np.uint64)
         self._x = np.empty((p, n), dtype=np.uint64)
         self._noise = np.empty((2 * p, n), dtype=np.float32)

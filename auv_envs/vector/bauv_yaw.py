@@ -38,7 +38,7 @@ from auv_envs.tasks.bauv_yaw import (
     step_info,
     step_outcome,
 )
-from auv_envs.tasks.bauv_yaw_rows import BAUVYawRows
+from auv_envs.tasks.bauv_yaw_rows import BAUVYawRows, DrawnPlants
 from auv_envs.tasks.sensors import RowSensor
 from auv_envs.vector.common import DrawnAhead, NativeVectorEnv, UniformStreams, parse_autoreset_mode
 
@@ -182,14 +182,21 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._bias_command = np.zeros(n)
         self._rate_limited = np.zeros(n, dtype=bool)
         self._streams = UniformStreams(n)
-        # Rows [0, n) of the command table are the current episodes', rows [n, 2n) the next ones'.
+        # Two slots per row, i and n + i, in the command table and the reference chunks: the current
+        # episode's (_slot) and the next one's, drawn ahead into the other; a reset swaps them.
+        self._slot = np.arange(n)
+        self._slot_sum = 2 * np.arange(n) + n  # slot + other slot
         self._table = CommandTable(2 * n)
         fixed = [i for i, spec in enumerate(self.commands) if not isinstance(spec, RandomCommand)]
         for i in fixed:
             self._table.assign_command(i, self.commands[i])
             self._table.assign_command(n + i, self.commands[i])
-        self._first_chunk = np.zeros((n, REFERENCE_CHUNK))  # r(kT), k = 0..CHUNK-1, of each row's next episode
-        self._first_chunk[fixed] = self._table.evaluate(np.array(fixed, dtype=np.intp), np.zeros(len(fixed)), self.T)
+        # A fixed command's first chunk, r(kT) for k = 0..CHUNK-1, is copied into the new slot at each reset.
+        self._fixed = np.zeros(n, dtype=bool)
+        self._fixed[fixed] = True
+        self._all_fixed, self._any_fixed = bool(self._fixed.all()), bool(self._fixed.any())
+        self._fixed_chunk = np.zeros((n, REFERENCE_CHUNK))
+        self._fixed_chunk[fixed] = self._table.evaluate(np.array(fixed, dtype=np.intp), np.zeros(len(fixed)), self.T)
 
         drawn = self.plant_uncertainty > 0.0
         per_row = per_row_plants or drawn
@@ -202,11 +209,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 model = self._true_models[i] = task.true_model_for(row_config.plant_factors)
                 self._rows.set_plants(np.array([i]), model_plant_maps(model))
         # Next episodes drawn ahead, in batches (see _prepare): their true plants.
-        self._next_plants = (
-            BAUVYawRows(task, n, track_position=self.track_position, per_row_plants=True) if drawn else None
-        )
+        self._next_plants = DrawnPlants(self._rows) if drawn else None
         self._draws_per_row = np.array([self._spec_draws[s] for s in self._spec_of_row]) + task.sensor_draws
         self._ahead = DrawnAhead(self._streams, self._draws_per_row == 0)  # rows that draw nothing: ready
+        self._all_draw = bool((self._draws_per_row > 0).all())
         #: Plants whose maps came from the matrix exponential (BatchedNodeMaps.fallback_rows).
         self.plant_build_fallbacks = 0
 
@@ -215,10 +221,10 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._step_limit = min(self.n_steps, self.max_episode_steps or self.n_steps)
         self._truncate_in = self._step_limit
         self._done: np.ndarray | None = None  # rows that ended and wait for their reset
-        # Reference chunks: r(kT) of row i at k = chunk start + j in _chunk[i, j]; z[CMD] = r_k is
-        # the entry at the flat index _chunk_index[i] = _chunk_base[i] + j.
-        self._chunk = np.zeros((n, REFERENCE_CHUNK))
-        self._chunk_base = np.arange(n) * REFERENCE_CHUNK
+        # Reference chunks: r(kT) of row i at k = chunk start + j in _chunk[_slot[i], j]; z[CMD] = r_k
+        # is the entry at the flat index _chunk_index[i] = _chunk_base[i] + j.
+        self._chunk = np.zeros((2 * n, REFERENCE_CHUNK))
+        self._chunk_base = self._slot * REFERENCE_CHUNK
         self._chunk_index = self._chunk_base.copy()
         self._refill_in = REFERENCE_CHUNK - 1  # steps until a row reads its chunk's last sample
         self._prefetch: np.ndarray | None = None  # rows whose next chunk is due (see step)
@@ -228,8 +234,8 @@ class BAUVYawVectorEnv(NativeVectorEnv):
     def episode_commands(self) -> list[Any]:
         """The current episode's command of every row (command objects; None before the first reset)."""
         return [
-            spec if not isinstance(spec, RandomCommand) else self._table.command(i)
-            for i, spec in enumerate(self.commands)
+            spec if not isinstance(spec, RandomCommand) else self._table.command(slot)
+            for slot, spec in zip(self._slot.tolist(), self.commands, strict=True)
         ]
 
     @property
@@ -252,7 +258,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         """Draw the next episode of each of ``rows`` from its stream (the single env's reset draws,
         in the same order: true-plant factors, then the command) and build its plant and first
         reference chunk. Done ahead, for many rows at once: a batched build costs mostly per call."""
-        n, random_rows = self.num_envs, []
+        random_rows = []
         for sid, group in self._groups(rows):
             count = self._spec_draws[sid]
             if count + self.task.sensor_draws == 0:
@@ -267,11 +273,12 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 self.plant_build_fallbacks += maps.fallbacks
                 self._next_plants.set_plants(group, maps)
             if command_u is not None:
-                self._table.assign_random(spec, group + n, command_u)
+                self._table.assign_random(spec, self._slot_sum[group] - self._slot[group], command_u)
                 random_rows.append(group)
         if random_rows:
             rr = np.concatenate(random_rows)
-            self._first_chunk[rr] = self._table.evaluate(rr + n, np.zeros(len(rr)), self.T)
+            next_slots = self._slot_sum[rr] - self._slot[rr]
+            self._chunk[next_slots] = self._table.evaluate(next_slots, np.zeros(len(rr)), self.T)
         self._ahead.drawn(rows)
 
     def _begin_episodes(self, rows: np.ndarray) -> None:
@@ -281,20 +288,24 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         (or its stream was reseeded since), every row without one is drawn now, in one batch.
         The chunks due in this step (``_prefetch``) are loaded too.
         """
-        stale = self._ahead.stale()
-        if stale[rows].any():
-            self._prepare(np.flatnonzero(stale))
-        draws = self._draws_per_row[rows] > 0
-        if draws.any():
-            drawing = rows[draws]
+        if not self._ahead.ready(rows):
+            self._prepare(np.flatnonzero(self._ahead.stale()))
+        drawing = rows if self._all_draw else rows[self._draws_per_row[rows] > 0]
+        if len(drawing):
             if self._next_plants is not None:
-                self._rows.copy_plants(drawing, self._next_plants, drawing)
+                self._rows.install_plants(drawing, self._next_plants)
                 self._models_stale[drawing] = True
-            self._table.copy_rows(drawing + self.num_envs, drawing)
             self._ahead.used(drawing)
+        slots = self._slot[rows] = self._slot_sum[rows] - self._slot[rows]  # the next episodes' slots
+        if self._all_fixed:
+            self._chunk[slots] = self._fixed_chunk[rows]
+        elif self._any_fixed:
+            fixed = self._fixed[rows]
+            if fixed.any():
+                self._chunk[slots[fixed]] = self._fixed_chunk[rows[fixed]]
         self._load_chunks(rows, self._prefetch)
         self._prefetch = None
-        self._rows.start(rows, self._chunk[rows, 0])
+        self._rows.start(rows, self._chunk[slots, 0])
         if self._sensor is not None:
             self._sensor.start(rows, self._rows.z[self._measured])
         if self.task.bias_step_limit is not None:
@@ -304,25 +315,30 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             self._rate_limited[rows] = False
         self._started = True
         self._k[rows] = 0
-        self._truncate_in = self._step_limit - int(self._k.max())
+        if len(rows) == self.num_envs:
+            self._truncate_in = self._step_limit
+        # else the count stays a lower bound: the new episodes end after every running one
         self._clear_done(rows)
 
     def _load_chunks(self, rows: np.ndarray, prefetch: np.ndarray | None) -> None:
         """Reference chunks: the first one of the new episodes of ``rows``, the next one (from the
         next step's k) of ``prefetch`` (a row read its chunk's last sample in this step; these are
         the rows past :data:`REFILL_WITH` samples of theirs), evaluated in one call."""
-        if len(rows):
-            self._chunk[rows] = self._first_chunk[rows]
-            self._chunk_index[rows] = self._chunk_base[rows]  # sample 0
+        if len(rows):  # their new slots hold their first chunks
+            self._chunk_index[rows] = self._chunk_base[rows] = self._slot[rows] * REFERENCE_CHUNK  # sample 0
         if prefetch is not None and len(prefetch):
             if len(rows):
                 new_episode = np.zeros(self.num_envs, dtype=bool)
                 new_episode[rows] = True
                 prefetch = prefetch[~new_episode[prefetch]]
-            self._chunk[prefetch] = self._table.evaluate(prefetch, self._k[prefetch] + 1.0, self.T)
+            slots = self._slot[prefetch]
+            self._chunk[slots] = self._table.evaluate(slots, self._k[prefetch] + 1.0, self.T)
             # The next step reads sample 0 (the index grows by 1 per step).
             self._chunk_index[prefetch] = self._chunk_base[prefetch] - 1
-        self._refill_in = REFERENCE_CHUNK - 1 - int((self._chunk_index - self._chunk_base).max())
+        if prefetch is not None:
+            self._refill_in = REFERENCE_CHUNK - 1 - int((self._chunk_index - self._chunk_base).max())
+        # else only new episodes were loaded: the count stays a lower bound (a refill due early only
+        # takes the rows past REFILL_WITH samples; the values of r(kT) do not depend on the chunking)
 
     # ------------------------------------------------------------------ gymnasium API
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -350,7 +366,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             self._prefetch = np.flatnonzero(self._chunk_index - self._chunk_base >= REFILL_WITH - 1)
 
         reward, terminated = step_outcome(z[ERR], a, z[V], z[R], k1, self.task)
-        any_terminated = bool(terminated.any())
+        any_terminated = np.count_nonzero(terminated) > 0  # count_nonzero: a third of .any()'s time
         # Time limit: no row can reach it for another _truncate_in steps (max k only grows by 1).
         self._truncate_in -= 1
         any_truncated = self._truncate_in <= 0
@@ -366,7 +382,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         obs = self._observation(check_finite=any_terminated)
         info = self._info(beta, saturated, None)
         done = terminated | truncated if any_terminated or any_truncated else None
-        if done is not None and done.any():
+        if done is not None and np.count_nonzero(done):
             obs, info = self._end_step(done, obs, info, beta, saturated)
         if self._prefetch is not None:  # no reset in this step took the due chunks along
             self._load_chunks(self._prefetch[:0], self._prefetch)
@@ -391,7 +407,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         rows = self._rows
         x = rows.z[V : REF + 1].copy()  # one copy of (v, r, psi, r_k, y_m_k); the entries are its rows
         loads = rows.loads(beta)
-        XY = (rows.XY[0], rows.XY[1]) if self.track_position else None
+        XY = rows.position() if self.track_position else None
         v, r, psi, command, reference = x[0], x[1], x[2], x[3], x[4]  # rows by index: unpacking iterates
         limit = (self._bias_command, self._rate_limited) if self.task.bias_step_limit is not None else (None, None)
         info = step_info(

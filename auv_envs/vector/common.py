@@ -235,8 +235,9 @@ class NativeVectorEnv(gym.vector.VectorEnv):
                 "reset(options={'reset_mask': mask}) first"
             )
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            rows = np.flatnonzero(self._done)
+            rows = self._done.nonzero()[0]  # flatnonzero's result for a 1-d array, at a third of its cost
             self._k[rows] = 0
+            self._done = None  # all of them restart now
             return rows
         return None
 
@@ -255,6 +256,7 @@ class UniformStreams:
         self.generators: list[np.random.Generator | None] = [None] * n
         #: Per row, how many times it was seeded: draws read ahead of a reseed are void.
         self.version = np.zeros(n, dtype=np.int64)
+        self.seeds = 0  #: reseeds of any row (the sum of version)
         self.length = length
         self._buffer = np.empty((n, length))
         self._position = np.full(n, length, dtype=np.intp)  # empty: filled on the first draw
@@ -265,6 +267,7 @@ class UniformStreams:
         self.generators[i] = seeding.np_random(seed)[0]
         self._position[i] = self.length
         self.version[i] += 1
+        self.seeds += 1
 
     def draw(self, rows: np.ndarray, count: int) -> np.ndarray:
         if not 0 <= count <= self.length:
@@ -294,10 +297,22 @@ class DrawnAhead:
         self._streams = streams
         self._ready = np.array(ready, dtype=bool)
         self._version = streams.version.copy()
+        self._seeds = streams.seeds  # the streams' reseeds already taken into _ready
+
+    def _void_reseeded(self) -> None:
+        if self._seeds != self._streams.seeds:  # only after a reseed: one int compare per call otherwise
+            self._ready &= self._version == self._streams.version
+            self._seeds = self._streams.seeds
 
     def stale(self) -> np.ndarray:
         """Per row (bool): no valid next episode drawn."""
-        return ~self._ready | (self._version != self._streams.version)
+        self._void_reseeded()
+        return ~self._ready
+
+    def ready(self, rows: np.ndarray) -> bool:
+        """Whether every one of ``rows`` has a valid next episode drawn."""
+        self._void_reseeded()
+        return np.count_nonzero(self._ready[rows]) == len(rows)
 
     def drawn(self, rows: np.ndarray) -> None:
         """``rows`` have their next episode drawn from their streams as they are now."""
