@@ -282,7 +282,8 @@ class UniformStreams:
             self._buffer[i, :left] = self._buffer[i, used:]
             self._buffer[i, left:] = generator.random(used)
             position[j] = 0
-        u = self._buffer[rows[:, None], position[:, None] + self._offsets[:count]]
+        # One flat take (half the time of the 2-d fancy index on the same entries).
+        u = self._buffer.take((rows * self.length + position)[:, None] + self._offsets[:count])
         self._position[rows] = position + count
         return u
 
