@@ -303,12 +303,6 @@ class CommandTable:
             for j, field in enumerate(values[name].values()):
                 table[j, members] = field[kinds == index]
 
-    def copy_rows(self, source: np.ndarray, target: np.ndarray) -> None:
-        """Rows ``target`` take over the commands of rows ``source`` (arrays of the same length)."""
-        self.family[target] = self.family[source]
-        for values in self._values:
-            values[:, target] = values[:, source]
-
     def command(self, i: int) -> Any:
         """Row ``i``'s command as an object (equal to the one the single env builds), or None."""
         fid = int(self.family[i])

@@ -148,10 +148,13 @@ class BAUVYawRows(_Stepper):
         # info's (bias_deg, force, moment) = slope * beta + offset, (3, n) (a broadcast (3, 1) costs more).
         #: (n, 12): the rows' plant factors (ones for a plant not drawn from factors); None without per-row plants.
         self.factors: np.ndarray | None = None
+        #: Entries of one row's plant record (its store column; 0 without per-row plants).
+        self.record_size = 0
         if per_row_plants:  # P, the loads and the factors of a row in one column of one store: one copy per reset
             size = P.shape[0] * P.shape[1]
             column = np.concatenate((P.reshape(size, 1), self.fixed.load_slope, self.fixed.load_offset, _ONES))
             self._store = np.repeat(column, n, axis=1)
+            self.record_size = len(column)
             self.P = self._store[:size].reshape(P.shape[:2] + (n,))
             self.load_slope, self.load_offset = self._store[size : size + 3], self._store[size + 3 : size + 6]
             self.factors = self._store[size + 6 :].T
@@ -263,7 +266,7 @@ class DrawnPlants:
 
     def __init__(self, rows: BAUVYawRows) -> None:
         self._rows = rows
-        self.records = np.empty((rows.n, rows._store.shape[0]))
+        self.records = np.empty((rows.n, rows.record_size))
         self.W = np.empty((rows.n,) + rows.W.shape[:2]) if rows.wave_omegas else None
 
     def set_plants(self, rows: np.ndarray, maps: PlantMaps) -> None:
