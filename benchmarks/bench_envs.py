@@ -26,7 +26,8 @@ Printed tables (every ratio is between figures measured in this run):
 4. Wall time of the default evaluation run ``python -m baselines.evaluate`` (if present).
 5. The cost of the sensor stage: native N=1024 and the single env with ``sensor_noise`` on every
    measured field and ``measurement_delay=1``, against the same without them, measured in turn
-   (goal: >= 0.8x; ``--sensors-only`` runs only this table).
+   (goal: >= 0.8x; ``--sensors-only`` runs only this table), and the stage's own cost per row and
+   step (the difference of the two step times).
 
 Timings are process CPU time (``time.process_time``), best of several repeats: the machine is
 shared and the least disturbed repeat is the closest to the code's own cost. BLAS runs
@@ -191,8 +192,9 @@ def bench_sensors(seconds: float) -> dict[tuple[str, str], float]:
     """Steps/s with the sensor stage on over steps/s without it, measured in turn (same run)."""
     ratios: dict[tuple[str, str], float] = {}
     print("\n## Sensor stage (noise on every measured field, measurement_delay=1) vs without, random actions\n")
-    print(f"| {'env':<13} | {'how':<18} | {'with /s':>11} | {'without /s':>11} | {'ratio':>6} |")
-    print(f"|{'-' * 15}|{'-' * 20}|{'-' * 13}|{'-' * 13}|{'-' * 8}|")
+    # The stage's own cost: the difference of the two per-row step times (ns per row and step).
+    print(f"| {'env':<13} | {'how':<18} | {'with /s':>11} | {'without /s':>11} | {'ratio':>6} | {'stage ns/row':>12} |")
+    print(f"|{'-' * 15}|{'-' * 20}|{'-' * 13}|{'-' * 13}|{'-' * 8}|{'-' * 14}|")
     for env_id, axes in SENSOR_AXES.items():
         try:
             gym.make(env_id, **axes)
@@ -209,7 +211,8 @@ def bench_sensors(seconds: float) -> dict[tuple[str, str], float]:
         for how, (with_axes, without) in pairs.items():
             r, ref = best_rate(with_axes, seconds, repeats=5, reference=without)
             ratios[(env_id, how)] = r / ref
-            print(f"| {env_id:<13} | {how:<18} | {r:11.4g} | {ref:11.4g} | {r / ref:6.2f} |")
+            stage_ns = 1e9 * (1.0 / r - 1.0 / ref)  # r, ref: env steps (rows) per second
+            print(f"| {env_id:<13} | {how:<18} | {r:11.4g} | {ref:11.4g} | {r / ref:6.2f} | {stage_ns:12.0f} |")
     return ratios
 
 
