@@ -359,6 +359,9 @@ class RowSensor:
         self._x = np.empty((p, n), dtype=np.uint64)
         self._noise = np.empty((2 * p, n), dtype=np.float32)
         self._buffers = _Buffers((p, n))
+        # start() moves the restarting rows' entries by flat index, field f of row i at f n + i: a
+        # 1-d take/put costs ~0.5 us where the 2-d index [:, rows] on the same entries costs ~3.
+        self._field_offsets = (np.arange(m) * n)[:, None]
 
     def _scaled(self, x: np.ndarray, out: np.ndarray, buffers: _Buffers | None = None) -> np.ndarray:
         """float32(std) z ``(2P, rows)`` (noisy field 2q + e) of the hash inputs ``x`` ``(P, rows)``."""
@@ -381,17 +384,26 @@ class RowSensor:
     def start(self, rows: np.ndarray, values: Any) -> None:
         """Begin the prepared episodes in ``rows``; ``values`` ``(fields, n)`` are the true fields of
         every row (only ``rows`` are read)."""
-        first = np.asarray(values)[:, rows]  # a new array
+        m = len(rows)
+        index = (self._field_offsets + rows).ravel()  # (fields, m), flat
+        first = np.asarray(values).take(index)  # a new array, (fields, m) flat
         if self._bias is not None:
-            self._bias[:, rows] = bias = self._next_bias[:, rows]
+            bias = self._next_bias.take(index)
+            self._bias.put(index, bias)
             first += bias
         if self._noisy:
-            self._keys[:, rows] = self._next_keys[:, rows]
+            keys = index[: self._pairs * m]  # the first P fields' entries index the P key rows
+            self._keys.put(keys, self._next_keys.take(keys))
+            noise = self._next_noise.take(index[: len(self._noisy) * m])  # (noisy fields, m) flat
             if self._all_noisy:
-                first += self._next_noise[:, rows]
+                first += noise
             else:
-                first[self._noisy] += self._next_noise[:, rows]
-        self._ring[:, :, rows] = first[None]
+                first.reshape(-1, m)[self._noisy] += noise.reshape(-1, m)
+        if len(self._ring) <= 3:  # every slot of the delay line holds measurement 0
+            for slot in self._ring:
+                slot.put(index, first)
+        else:
+            self._ring.reshape(len(self._ring), -1)[:, index] = first
 
     def record(self, values: Any, k: np.ndarray) -> None:
         """The measurement of every row at its step ``k`` (int64, >= 1) into the delay line;
