@@ -235,12 +235,15 @@ def make_command(spec: Command | str | dict[str, Any]) -> Command:
             f"command must be a command object, a kind name or a dict with 'kind'; got {type(spec).__name__}"
         )
     params = dict(spec)
-    kind = params.pop("kind", None)
-    if kind not in COMMAND_KINDS:
+    if "kind" not in params:
+        kinds = sorted(COMMAND_KINDS)
+        raise ValueError(f"a command dict needs a 'kind' (one of {kinds}); got the keys {sorted(map(str, params))}")
+    kind = params.pop("kind")
+    if not isinstance(kind, str) or kind not in COMMAND_KINDS:
         raise ValueError(f"unknown command kind {kind!r}; valid: {sorted(COMMAND_KINDS)}")
     cls = COMMAND_KINDS[kind]
     valid = [f.name for f in fields(cls)]
-    unknown = sorted(set(params) - set(valid))
+    unknown = sorted(map(str, set(params) - set(valid)))
     if unknown:
         raise ValueError(f"unknown parameter(s) {unknown} for command {kind!r}; valid: {valid}")
     try:

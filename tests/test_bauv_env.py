@@ -248,7 +248,10 @@ def test_scalar_action_accepted() -> None:
         ({"duration": 0.01}, ValueError, "duration"),
         ({"max_bias": 2.0}, ValueError, "max_bias"),
         ({"plant_uncertainty": 1.0}, ValueError, "plant_uncertainty"),
-        ({"plant_factors": {"Yv": 1.1}}, ValueError, "valid"),
+        ({"plant_factors": {"Yv": 1.1}}, ValueError, "plant_factors: unknown plant factor.*valid"),
+        ({"command": {"target": 0.2}}, ValueError, "a command dict needs a 'kind'"),
+        # a tiny fin frequency makes T huge: the duration's error says where T comes from
+        ({"fin_frequency": 1e-300}, ValueError, r"duration .*T = cycles_per_decision / fin_frequency"),
         ({"command": "spiral"}, ValueError, "valid: .*setpoint"),
         ({"command": {"kind": "turn", "speed": 1}}, ValueError, "valid"),
         ({"command": {"kind": "setpoint", "target": 0.1, "rate": -1}}, ValueError, "rate"),

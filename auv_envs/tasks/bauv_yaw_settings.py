@@ -95,7 +95,8 @@ class BAUVYawConfig(EnvSettings):
         put(self, "cycles_per_decision", check_int("cycles_per_decision", self.cycles_per_decision, 1, 100))
         frequency = self.fin_frequency or (self.parameters or BAUVParameters()).fin_frequency
         T = self.cycles_per_decision / frequency
-        put(self, "duration", check_real("duration", self.duration, T, MAX_STEPS * T, unit=f"s, T = {T:g} s"))
+        unit = f"s; the decision interval T = cycles_per_decision / fin_frequency = {T:g} s"
+        put(self, "duration", check_real("duration", self.duration, T, MAX_STEPS * T, unit=unit))
         put(self, "max_bias", check_real("max_bias", self.max_bias, 0.0, math.pi / 2, low_open=True, unit="rad"))
         p = check_real("plant_uncertainty", self.plant_uncertainty, 0.0, 1.0, high_open=True)
         put(self, "plant_uncertainty", p)
@@ -106,7 +107,8 @@ class BAUVYawConfig(EnvSettings):
                 )
             unknown = sorted(set(self.plant_factors) - set(PLANT_FACTOR_NAMES), key=str)
             if unknown:
-                raise SettingError(f"unknown plant factor(s) {unknown}; valid: {list(PLANT_FACTOR_NAMES)}")
+                valid = list(PLANT_FACTOR_NAMES)
+                raise SettingError(f"plant_factors: unknown plant factor(s) {unknown}; valid: {valid}")
             if p > 0.0:
                 raise SettingError("give plant_factors or plant_uncertainty, not both")
             factors = {

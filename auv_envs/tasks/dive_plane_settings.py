@@ -233,7 +233,7 @@ def _plant_factors(factors: Any) -> dict[str, float]:
         raise SettingError(f"plant_factors must be a dict {{coefficient: p_a/p*}}, got {factors!r}")
     bad = sorted(set(factors) - set(HYDRODYNAMIC_COEFFICIENTS))
     if bad:
-        raise SettingError(f"unknown plant factor(s) {bad}; valid: {list(HYDRODYNAMIC_COEFFICIENTS)}")
+        raise SettingError(f"plant_factors: unknown plant factor(s) {bad}; valid: {list(HYDRODYNAMIC_COEFFICIENTS)}")
     return {k: check_real(f"plant_factors[{k!r}]", v, 0.0, 10.0, low_open=True) for k, v in factors.items()}
 
 
@@ -261,7 +261,10 @@ def _depth_command(depth: Any) -> Any:
             raise SettingError(f"depth must be a number [m], 'random', a command or a dict; got {depth!r}")
         return depth
     if isinstance(depth, dict):
-        return make_command(depth)
+        try:
+            return make_command(depth)
+        except (TypeError, ValueError) as err:  # the message names the keyword, then what was wrong
+            raise SettingError(f"depth: {err}") from None
     if callable(getattr(depth, "sequence", None)):
         return depth
     return check_real("depth", depth, -MAX_DEPTH_COMMAND, MAX_DEPTH_COMMAND, unit="m")
