@@ -211,6 +211,7 @@ def test_bad_actions_raise_and_leave_the_state_untouched():
         ({"parameter_set": "remus100"}, ValueError, "parameter_set"),
         ({"plant_perturbation": 0.25, "plant_uncertainty": 0.1}, ValueError, "at most one"),
         ({"plant_factors": {"mass": 1.1}}, ValueError, "plant_factors: unknown plant factor"),
+        ({"plant_factors": {1: 1.1, "mass": 1.1}}, ValueError, "plant_factors: unknown plant factor"),
         ({"depth": {"": 1.0}}, ValueError, "depth: a command dict needs a 'kind'"),
         ({"depth": {"kind": ["setpoint"]}}, ValueError, "depth: unknown command kind"),
         ({"depth": {"kind": "setpoint", "target": 1.0, "rate": 0.5, 3: 1}}, ValueError, r"depth: unknown .*\['3'\]"),

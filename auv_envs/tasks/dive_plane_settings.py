@@ -231,7 +231,7 @@ def _speed(speed: Any) -> float | tuple[float, float]:
 def _plant_factors(factors: Any) -> dict[str, float]:
     if not isinstance(factors, dict):
         raise SettingError(f"plant_factors must be a dict {{coefficient: p_a/p*}}, got {factors!r}")
-    bad = sorted(set(factors) - set(HYDRODYNAMIC_COEFFICIENTS))
+    bad = sorted(set(factors) - set(HYDRODYNAMIC_COEFFICIENTS), key=str)
     if bad:
         raise SettingError(f"plant_factors: unknown plant factor(s) {bad}; valid: {list(HYDRODYNAMIC_COEFFICIENTS)}")
     return {k: check_real(f"plant_factors[{k!r}]", v, 0.0, 10.0, low_open=True) for k, v in factors.items()}
