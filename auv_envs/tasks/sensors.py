@@ -144,7 +144,7 @@ _MASK64 = 2**64 - 1
 _GOLDEN_INT = 0x9E3779B97F4A7C15
 
 
-def _constant(value: float, dtype: type) -> np.ndarray:
+def _constant(value: int | float, dtype: type) -> np.ndarray:
     """A read-only 0-d array: a ufunc takes one ~0.3 us faster than the NumPy scalar of the same
     value and dtype (same loop, same result), and the generator makes ~20 such calls per block."""
     out = np.array(value, dtype=dtype)
@@ -399,7 +399,9 @@ class RowSensor:
                 first += noise
             else:
                 first.reshape(-1, m)[self._noisy] += noise.reshape(-1, m)
-        if len(self._ring) <= 3:  # every slot of the delay line holds measurement 0
+        # Every slot of the delay line holds measurement 0: a put per slot for short lines (two puts
+        # cost a quarter of the 2-d index below), the 2-d index for long ones (up to MAX_DELAY + 1).
+        if len(self._ring) <= 3:
             for slot in self._ring:
                 slot.put(index, first)
         else:

@@ -222,10 +222,9 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._truncate_in = self._step_limit
         self._done: np.ndarray | None = None  # rows that ended and wait for their reset
         # Reference chunks: r(kT) of row i at k = chunk start + j in _chunk[_slot[i], j]; z[CMD] = r_k
-        # is the entry at the flat index _chunk_index[i] = _chunk_base[i] + j.
+        # is the entry at the flat index _chunk_index[i] = _slot[i] * REFERENCE_CHUNK + j.
         self._chunk = np.zeros((2 * n, REFERENCE_CHUNK))
-        self._chunk_base = self._slot * REFERENCE_CHUNK
-        self._chunk_index = self._chunk_base.copy()
+        self._chunk_index = self._slot * REFERENCE_CHUNK
         self._refill_in = REFERENCE_CHUNK - 1  # steps until a row reads its chunk's last sample
         self._prefetch: np.ndarray | None = None  # rows whose next chunk is due (see step)
 
@@ -246,6 +245,14 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             models[i] = self.task.true_model_from_factors(self._rows.factors[i])
         self._models_stale[:] = False
         return models
+
+    def _next_slots(self, rows: np.ndarray) -> np.ndarray:
+        """The slot of the next episode of each of ``rows`` (the one its current episode does not use)."""
+        return self._slot_sum[rows] - self._slot[rows]
+
+    def _samples_used(self) -> np.ndarray:
+        """Per row, the samples of its current chunk read so far (the index within the chunk)."""
+        return self._chunk_index - self._slot * REFERENCE_CHUNK
 
     def _groups(self, rows: np.ndarray) -> list[tuple[int, np.ndarray]]:
         """``rows`` split by their command setting: ``(setting index, rows)``."""
@@ -273,11 +280,11 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 self.plant_build_fallbacks += maps.fallbacks
                 self._next_plants.set_plants(group, maps)
             if command_u is not None:
-                self._table.assign_random(spec, self._slot_sum[group] - self._slot[group], command_u)
+                self._table.assign_random(spec, self._next_slots(group), command_u)
                 random_rows.append(group)
         if random_rows:
             rr = np.concatenate(random_rows)
-            next_slots = self._slot_sum[rr] - self._slot[rr]
+            next_slots = self._next_slots(rr)
             self._chunk[next_slots] = self._table.evaluate(next_slots, np.zeros(len(rr)), self.T)
         self._ahead.drawn(rows)
 
@@ -296,7 +303,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
                 self._rows.install_plants(drawing, self._next_plants)
                 self._models_stale[drawing] = True
             self._ahead.used(drawing)
-        slots = self._slot[rows] = self._slot_sum[rows] - self._slot[rows]  # the next episodes' slots
+        slots = self._slot[rows] = self._next_slots(rows)  # the swap
         if self._all_fixed:
             self._chunk[slots] = self._fixed_chunk[rows]
         elif self._any_fixed:
@@ -325,7 +332,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         next step's k) of ``prefetch`` (a row read its chunk's last sample in this step; these are
         the rows past :data:`REFILL_WITH` samples of theirs), evaluated in one call."""
         if len(rows):  # their new slots hold their first chunks
-            self._chunk_index[rows] = self._chunk_base[rows] = self._slot[rows] * REFERENCE_CHUNK  # sample 0
+            self._chunk_index[rows] = self._slot[rows] * REFERENCE_CHUNK  # sample 0
         if prefetch is not None and len(prefetch):
             if len(rows):
                 new_episode = np.zeros(self.num_envs, dtype=bool)
@@ -334,9 +341,9 @@ class BAUVYawVectorEnv(NativeVectorEnv):
             slots = self._slot[prefetch]
             self._chunk[slots] = self._table.evaluate(slots, self._k[prefetch] + 1.0, self.T)
             # The next step reads sample 0 (the index grows by 1 per step).
-            self._chunk_index[prefetch] = self._chunk_base[prefetch] - 1
+            self._chunk_index[prefetch] = slots * REFERENCE_CHUNK - 1
         if prefetch is not None:
-            self._refill_in = REFERENCE_CHUNK - 1 - int((self._chunk_index - self._chunk_base).max())
+            self._refill_in = REFERENCE_CHUNK - 1 - int(self._samples_used().max())
         # else only new episodes were loaded: the count stays a lower bound (a refill due early only
         # takes the rows past REFILL_WITH samples; the values of r(kT) do not depend on the chunking)
 
@@ -363,7 +370,7 @@ class BAUVYawVectorEnv(NativeVectorEnv):
         self._chunk.take(self._chunk_index, out=z[CMD])
         self._refill_in -= 1
         if self._refill_in <= 0:  # loaded with this step's resets (one evaluation), or alone at the end
-            self._prefetch = np.flatnonzero(self._chunk_index - self._chunk_base >= REFILL_WITH - 1)
+            self._prefetch = np.flatnonzero(self._samples_used() >= REFILL_WITH - 1)
 
         reward, terminated = step_outcome(z[ERR], a, z[V], z[R], k1, self.task)
         any_terminated = np.count_nonzero(terminated) > 0  # count_nonzero: a third of .any()'s time
